@@ -82,11 +82,22 @@ class GtConfig:
         "disparity back to the unrectified left plane: exact, or sign (the paper's approximation)",
         choices=("exact", "sign"),
     )
-    stereo_scale: float = _opt(0.5, "resolution factor at which the stereo network runs", min_excl=0.0, max=1.0)
+    stereo_scale: float = _opt(
+        0.5, "smallest resolution factor at which the stereo runs (raised toward 1 by stereo_max_mpx)", min_excl=0.0, max=1.0
+    )
+    stereo_max_mpx: float = _opt(
+        3.0, "stereo image size (megapixels) up to which stereo_scale is raised, at most to 1; 0 = never", min=0.0
+    )
     stereo_model: str = _opt("shipped", "disparity backend: shipped (bundled network), sgbm, or a checkpoint path")
     min_depth_m: float = _opt(0.25, "nearest depth to expect; sets the disparity search range", min_excl=0.0)
-    min_confidence: float = _opt(0.5, "left-right consistency confidence a disparity needs", min=0.0, max=1.0)
-    min_texture: float = _opt(2.0, "local grey-level standard deviation (0-255) a pixel needs", min=0.0)
+    max_lr_px: float = _opt(0.75, "network: left-right disagreement (full-res px) trusted anywhere", min_excl=0.0)
+    max_lr_px_textured: float = _opt(
+        2.0, "network: larger left-right disagreement (full-res px) trusted where the texture reaches min_texture", min_excl=0.0
+    )
+    min_confidence: float = _opt(0.5, "sgbm: the WLS filter's left-right confidence a disparity needs", min=0.0, max=1.0)
+    min_texture: float = _opt(
+        2.0, "local grey-level standard deviation (0-255) that makes a pixel textured (sgbm: needed everywhere)", min=0.0
+    )
 
 
 @dataclass(frozen=True)

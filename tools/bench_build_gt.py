@@ -3,10 +3,12 @@
 
 1. Accuracy: a simulated textured session (default 1280x960, k1 = 0.05, 6 scene pairs),
    calibrated at half resolution with the real ``calibrate_session`` (estimated, not true,
-   calibration), built with ``--model sgbm`` and each back-projection (``exact``, ``sign``).
+   calibration), built with each ``--model`` (default: the shipped network, then SGBM) and each
+   back-projection (``exact``, ``sign``).
    Error: inverse depth in the cropped original plane in disparity pixels,
    f_rect·B·|1/Z − 1/Z_true| (gt/truth_eval.py): median, bad-2 inside the mask, share of the
-   truth-valid pixels the mask keeps. The same with the simulator's exact rectified disparity
+   truth-valid pixels the mask keeps, the share of those with no match in the right view (left
+   margin, occlusion) and the kept share of the others. The same with the simulator's exact rectified disparity
    as the backend isolates the back-projection itself; plus the sign-vs-exact geometric figure,
    errors in the outer zone (strongest distortion) and near true depth edges. ``--phone-pairs``:
    the same exact-disparity comparison at 4000x3000 with the true calibration.
@@ -17,7 +19,7 @@
 Renders are cached under --cache (outside the repository; default /tmp/dcdp_bench_build_gt).
 
     .venv/bin/python tools/bench_build_gt.py [--size 1280x960] [--pairs 6] [--views 16] [--phone-pairs 1]
-        [--model sgbm|shipped|CKPT] [--json OUT.json]
+        [--model shipped,sgbm|CKPT,...] [--json OUT.json]
 """
 
 from __future__ import annotations
@@ -42,8 +44,13 @@ from dcdp_capture.calib.session_stage import calibrate_session  # noqa: E402
 from dcdp_capture.config import BoardConfig, GtConfig, SessionConfig  # noqa: E402
 from dcdp_capture.gt.build import build_session, load_geometry  # noqa: E402
 from dcdp_capture.gt.pair import build_pair  # noqa: E402
-from dcdp_capture.gt.resample import resample_masked  # noqa: E402
-from dcdp_capture.gt.truth_eval import TruthBackend, evaluate_shards_against_truth, pair_errors_px  # noqa: E402
+from dcdp_capture.gt.truth_eval import (  # noqa: E402
+    TruthBackend,
+    evaluate_shards_against_truth,
+    pair_errors_px,
+    right_view_unmatched,
+    truth_on_grid,
+)
 from dcdp_capture.session import Session  # noqa: E402
 
 BOARD = BoardConfig(cols=9, rows=6, square_mm=25.0)
@@ -80,7 +87,7 @@ def error_map_px(session: Session, pair_id: str, sample: dict, g) -> np.ndarray:
     z = load_truth(session).depth(pair_id)
     dp_h, dp_w = read_image(session.dp_path(pair_id, "left")).shape
     grid = dp_grid(g.image_size, (dp_w, dp_h), session.config.gt.crop_px)
-    inv_true, ok = resample_masked(np.where(z > 0, 1.0 / np.maximum(z, 1e-9), 0.0), z > 0, grid)
+    inv_true, ok = truth_on_grid(z, grid)
     err = g.f_rect_px * g.baseline_mm / 1000.0 * np.abs(sample["inv_depth"] - inv_true)
     return np.where((sample["mask"] > 0) & ok, err, np.nan)
 
@@ -95,8 +102,7 @@ def near_true_edge(session: Session, pair_id: str, g, radius: int = 3) -> np.nda
 
     z = load_truth(session).depth(pair_id)
     dp_h, dp_w = read_image(session.dp_path(pair_id, "left")).shape
-    inv, ok = resample_masked(np.where(z > 0, 1.0 / np.maximum(z, 1e-9), 0.0), z > 0,
-                              dp_grid(g.image_size, (dp_w, dp_h), session.config.gt.crop_px))
+    inv, ok = truth_on_grid(z, dp_grid(g.image_size, (dp_w, dp_h), session.config.gt.crop_px))
     jump = np.maximum(np.abs(np.diff(inv, axis=1, prepend=inv[:, :1])), np.abs(np.diff(inv, axis=0, prepend=inv[:1])))
     edge = ((jump > 0.05 * np.maximum(inv, 1e-6)) | ~ok).astype(np.uint8)
     return cv2.dilate(edge, np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)) > 0
@@ -128,47 +134,84 @@ def truth_backend_scores(session: Session, method: str) -> dict:
     return {**scores_by_zone(maps), "kept_pct": float(100 * np.mean(kept))}
 
 
-def built_zone_scores(session: Session) -> dict:
-    """The built (SGBM) samples' errors, overall, in the outer zone, near true depth edges; masked share by column."""
+def no_match_on_grid(session: Session, pair_id: str, g) -> np.ndarray:
+    """(H, W) bool on the sample grid: some full-resolution pixel under it has no match in the right view."""
+    import cv2
+
+    from dcdp_capture.gt.resample import dp_grid
+    from dcdp_capture.imageio import read_image
+
+    margin, occluded = right_view_unmatched(session, pair_id, g)
+    dp_h, dp_w = read_image(session.dp_path(pair_id, "left")).shape
+    grid = dp_grid(g.image_size, (dp_w, dp_h), session.config.gt.crop_px)
+    return grid.crop(cv2.resize((margin | occluded).astype(np.float32), grid.dp_size, interpolation=cv2.INTER_AREA)) > 1e-3
+
+
+def built_zone_scores(session: Session, no_match: dict[str, np.ndarray]) -> dict:
+    """The built samples' errors, overall, in the outer zone, near true depth edges; masked share by column;
+    the share of truth-valid pixels without a match in the right view, and the kept share of the others."""
     g = load_geometry(session)
     maps, kept_cols, bad_near, bad_all = [], [], 0, 0
+    truth_n = nomatch_n = kept_matchable_n = 0
     for pid in session.complete_pairs("scenes"):
         with np.load(session.out_dir / "pairs" / f"{pid}.npz") as data:
-            maps.append(error_map_px(session, pid, {"inv_depth": data["sample_inv_depth"], "mask": data["sample_mask"]}, g))
+            sample = {"inv_depth": data["sample_inv_depth"], "mask": data["sample_mask"]}
+        maps.append(error_map_px(session, pid, sample, g))
         kept_cols.append(np.isfinite(maps[-1]).mean(axis=0))
         bad = np.isfinite(maps[-1]) & (maps[-1] > 2)
         bad_near += int((bad & near_true_edge(session, pid, g)).sum())
         bad_all += int(bad.sum())
+        if pid not in no_match:
+            no_match[pid] = no_match_on_grid(session, pid, g)
+        ok = error_map_px(session, pid, {"inv_depth": sample["inv_depth"], "mask": np.ones_like(sample["mask"])}, g)
+        ok = np.isfinite(ok)  # truth-valid pixels of the grid
+        truth_n += int(ok.sum())
+        nomatch_n += int((ok & no_match[pid]).sum())
+        kept_matchable_n += int((np.isfinite(maps[-1]) & ~no_match[pid]).sum())
     cols = np.mean(kept_cols, axis=0)
     tenth = max(1, len(cols) // 10)
     return {**scores_by_zone(maps), "bad2_near_true_edge_pct": 100 * bad_near / max(bad_all, 1),
-            "kept_share_left_tenth_pct": float(100 * cols[:tenth].mean()), "kept_share_rest_pct": float(100 * cols[tenth:].mean())}
+            "kept_share_left_tenth_pct": float(100 * cols[:tenth].mean()), "kept_share_rest_pct": float(100 * cols[tenth:].mean()),
+            "no_match_pct": 100 * nomatch_n / max(truth_n, 1),
+            "kept_of_matchable_pct": 100 * kept_matchable_n / max(truth_n - nomatch_n, 1)}
+
+
+def model_label(model: str) -> str:
+    return {"sgbm": "sgbm", "shipped": "network"}.get(model, f"network:{Path(model).stem}")
 
 
 def bench_accuracy(cache: Path, size, pairs: int, views: int, seed: int, k1: float,
-                   model: str = "sgbm") -> tuple[dict, Session]:
+                   models: list[str]) -> tuple[dict, Session]:
     base = sim_session(cache, f"acc_{size[0]}x{size[1]}_p{pairs}_v{views}_s{seed}", size, pairs, views, seed, k1)
-    out: dict = {"size": list(size), "pairs": pairs, "calib_views": views, "seed": seed, "k1": k1, "stereo_model": model}
-    label = "sgbm" if model == "sgbm" else "network"
+    out: dict = {"size": list(size), "pairs": pairs, "calib_views": views, "seed": seed, "k1": k1, "stereo_models": models}
     calib = json.loads((base.out_dir / "calibration.json").read_text())
     out["calibration"] = {"rms_px": calib["rms_px"], "views_used": len(calib["views_used"]), "calib_scale": calib["calib_scale"]}
-    sessions = {}
-    for method in ("exact", "sign"):
-        root = cache / f"{base.root.name}_{method}"
-        same = root.exists() and (root / "out" / "calibration.json").read_bytes() == (base.out_dir / "calibration.json").read_bytes()
-        if not same:  # a copy per method: each keeps its own out/pairs (resumable across runs)
-            shutil.rmtree(root, ignore_errors=True)
-            shutil.copytree(base.root, root)
-        s = Session(root)
-        shutil.rmtree(s.out_dir / "shards", ignore_errors=True)  # rewritten with the current writer defaults
-        summary = build_session(s, method=method, model=model, workers=2 if model == "sgbm" else 1, progress=say)
-        scores = evaluate_shards_against_truth(s, [s.root / p for p in summary["shards"]])
-        out[f"{label}_{method}"] = {**scores, "zones": built_zone_scores(s)}
-        out[f"truth_{method}"] = truth_backend_scores(s, method)
-        out["sign_vs_exact_px"] = summary["sign_vs_exact_px"]
-        sessions[method] = s
-        say(f"bench: {method}: {label} {out[f'{label}_{method}']}, truth backend {out[f'truth_{method}']}")
-    return out, sessions["exact"]
+    first = None
+    no_match: dict[str, np.ndarray] = {}  # truth only: shared by every backend and method
+    for model in models:
+        label = model_label(model)
+        for method in ("exact", "sign"):
+            root = cache / f"{base.root.name}_{label.replace(':', '_')}_{method}"
+            same = root.exists() and (root / "out" / "calibration.json").read_bytes() == (base.out_dir / "calibration.json").read_bytes()
+            if not same:  # a copy per backend and method: each keeps its own out/pairs (resumable across runs)
+                shutil.rmtree(root, ignore_errors=True)
+                shutil.copytree(base.root, root)
+            s = Session(root)
+            shutil.rmtree(s.out_dir / "shards", ignore_errors=True)  # rewritten with the current writer defaults
+            t0 = time.perf_counter()
+            summary = build_session(s, method=method, model=model, workers=1, progress=say)
+            build_s = time.perf_counter() - t0
+            scores = evaluate_shards_against_truth(s, [s.root / p for p in summary["shards"]])
+            out[f"{label}_{method}"] = {**scores, "zones": built_zone_scores(s, no_match), "rebuilt_pairs": summary["rebuilt_now"],
+                                        "build_s": round(build_s, 1)}
+            if f"truth_{method}" not in out:
+                out[f"truth_{method}"] = truth_backend_scores(s, method)
+            out["sign_vs_exact_px"] = summary["sign_vs_exact_px"]
+            first = first or s
+            say(f"bench: {label} {method}: {out[f'{label}_{method}']}")
+    with np.load(first.out_dir / "pairs" / f"{first.complete_pairs('scenes')[0]}.npz") as data:
+        out["stereo_size"] = list(data["disp_small"].shape[::-1])
+    return out, first
 
 
 def bench_phone_backprojection(cache: Path, pairs: int, seed: int, k1: float) -> dict:
@@ -246,7 +289,8 @@ def main() -> int:
     ap.add_argument("--skip-speed", action="store_true", help="accuracy and DataLoader only")
     ap.add_argument("--phone-pairs", type=int, default=1, help="12 MP pairs for the exact-vs-sign check (0: skip)")
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "dcdp_bench_build_gt")
-    ap.add_argument("--model", default="sgbm", help="stereo backend for the accuracy part: sgbm, shipped or a checkpoint")
+    ap.add_argument("--model", default="shipped,sgbm",
+                    help="stereo backends for the accuracy part, comma-separated: shipped, sgbm or a checkpoint path")
     ap.add_argument("--json", type=Path, help="also write the results here")
     args = ap.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -254,7 +298,8 @@ def main() -> int:
     size = tuple(int(v) for v in args.size.lower().split("x"))
     results = {"machine": f"{platform.node()} ({os.cpu_count()} CPUs)", "when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                "command": "python tools/bench_build_gt.py " + " ".join(sys.argv[1:])}
-    results["accuracy"], exact_session = bench_accuracy(args.cache, size, args.pairs, args.views, args.seed, args.k1, args.model)
+    results["accuracy"], exact_session = bench_accuracy(args.cache, size, args.pairs, args.views, args.seed, args.k1,
+                                                               args.model.split(","))
     results["loader"] = bench_loader(exact_session, args.loader_samples)
     say(f"bench: DataLoader {results['loader']}")
     if args.phone_pairs:

@@ -1,11 +1,11 @@
 """One scene pair's ground truth: rectify, stereo, confidence, back-project, crop, resample.
 
 Data flow (DESIGN.md, "The pipeline"): the two RGB images are rectified with the session's maps;
-the disparity backend runs at ``[gt] stereo_scale``; its disparity is upsampled to the full
-rectified grid; trusted pixels are kept (left-right check, texture); each pixel of the ORIGINAL
-left image looks up its rectified disparity (exact or sign back-projection) and gets its depth
-along the original optical axis; RGB and depth are brought onto the cropped DP grid. The DP views
-themselves are never warped: only cropped.
+the disparity backend runs at the stereo scale (:func:`stereo_scale`); its disparity is upsampled
+to the full rectified grid; trusted pixels are kept (left-right check, texture: gt/confidence.py);
+each pixel of the ORIGINAL left image looks up its rectified disparity (exact or sign
+back-projection) and gets its depth along the original optical axis; RGB and depth are brought
+onto the cropped DP grid (gt/resample.py). The DP views themselves are never warped: only cropped.
 """
 
 from __future__ import annotations
@@ -18,13 +18,13 @@ import cv2
 import numpy as np
 
 from ..calib.rectify import remap
-from ..config import SessionConfig
+from ..config import GtConfig, SessionConfig
 from ..errors import SessionError
 from ..imageio import read_image, read_rgb8
 from ..session import Session
 from .backproject import depth_along_original_axis, original_to_rectified, sample_disparity
 from .confidence import confident_mask
-from .resample import dp_grid, resample_image, resample_masked
+from .resample import EDGE_STD_DISP_PX, MIN_COVERAGE, dp_grid, resample_image, resample_masked
 
 
 @dataclass
@@ -57,6 +57,23 @@ class Geometry:
                 self.image_size, self.matrix("K_left"), self.matrix("D_left"), self.matrix("R1"), self.matrix("P1"), method
             )
         return self._backproject[method]
+
+
+def stereo_scale(gt: GtConfig, rect_size: tuple[int, int]) -> float:
+    """Resolution factor of the stereo run for a (w, h) rectified image.
+
+    ``[gt] stereo_scale``, raised toward 1 while the stereo image stays within ``stereo_max_mpx``
+    megapixels: s = max(stereo_scale, min(1, sqrt(max_mpx / MP))); 0 MP switches the raise off.
+
+    The budget's default, 3 MP, is what the default 0.5 gives a 12 MP phone image, so a 12 MP
+    session runs at 0.5 and a smaller one at up to full resolution (a 1280x960 one at 1.0: its
+    error in full-resolution px is then not doubled by the upsampling).
+    """
+    s = gt.stereo_scale
+    if gt.stereo_max_mpx > 0:
+        w, h = rect_size
+        s = max(s, min(1.0, math.sqrt(gt.stereo_max_mpx * 1e6 / (w * h))))
+    return s
 
 
 def max_disparity_px(geometry: Geometry, min_depth_m: float, scale: float) -> int:
@@ -99,14 +116,17 @@ def build_pair(session: Session, pair_id: str, geometry: Geometry, backend: Any,
     rect_size = (rect_l.shape[1], rect_l.shape[0])
 
     # stereo at the configured scale, then back to the full rectified grid
-    s = cfg.gt.stereo_scale
+    s = stereo_scale(cfg.gt, rect_size)
     small = (max(16, round(rect_size[0] * s)), max(16, round(rect_size[1] * s)))
-    small_l = cv2.resize(rect_l, small, interpolation=cv2.INTER_AREA)
-    small_r = cv2.resize(rect_r, small, interpolation=cv2.INTER_AREA)
+    if small != rect_size:
+        rect_l_s = cv2.resize(rect_l, small, interpolation=cv2.INTER_AREA)
+        rect_r_s = cv2.resize(rect_r, small, interpolation=cv2.INTER_AREA)
+    else:
+        rect_l_s, rect_r_s = rect_l, rect_r
     max_disp = max_disparity_px(geometry, cfg.gt.min_depth_m, s)
-    disp_small, conf_backend = backend.disparity(small_l, small_r, max_disp)
+    disp_small, conf_backend = backend.disparity(rect_l_s, rect_r_s, max_disp)
     conf_small, trusted_small = confident_mask(
-        conf_backend, small_l, min_confidence=cfg.gt.min_confidence, min_texture=cfg.gt.min_texture
+        conf_backend, rect_l_s, cfg.gt, scale=s, lr_sigma_px=getattr(backend, "lr_sigma_px", None)
     )
     disp_rect = _upsample_disparity(disp_small.astype(np.float32), rect_size, s)
     trusted = cv2.resize(trusted_small.astype(np.uint8), rect_size, interpolation=cv2.INTER_NEAREST) > 0
@@ -129,9 +149,14 @@ def build_pair(session: Session, pair_id: str, geometry: Geometry, backend: Any,
     grid = dp_grid(size, (dp_left.shape[1], dp_left.shape[0]), cfg.gt.crop_px, what=f"the DP views of pair {pair_id}")
     with np.errstate(divide="ignore"):
         inv_full = np.where(valid, 1.0 / np.maximum(depth_o, 1e-9), 0.0)
-    inv_depth, mask = resample_masked(inv_full, valid, grid)
-    disparity, _ = resample_masked(disp_o, valid, grid)
-    confidence, _ = resample_masked(conf_o, valid, grid)
+    # the edge rule in disparity px: f·B/Z spreads over an output pixel as its disparity does
+    fb_px_m = geometry.f_rect_px * geometry.baseline_mm / 1000.0
+    inv_depth, mask = resample_masked(
+        inv_full, valid, grid, max_std=EDGE_STD_DISP_PX / fb_px_m, max_rel_std=None, min_coverage=MIN_COVERAGE
+    )
+    disparity, _ = resample_masked(disp_o, valid, grid, max_rel_std=None, min_coverage=MIN_COVERAGE)
+    confidence, _ = resample_masked(conf_o, valid, grid, max_rel_std=None, min_coverage=MIN_COVERAGE)
+    disparity, confidence = np.where(mask, disparity, 0.0), np.where(mask, confidence, 0.0)
     sample = {
         "rgb": resample_image(left, grid),
         "dp_left": grid.crop(dp_left),
@@ -148,6 +173,7 @@ def build_pair(session: Session, pair_id: str, geometry: Geometry, backend: Any,
         "disp_small": disp_small.astype(np.float32),
         "conf_small": conf_small,
         "max_disp_small_px": max_disp,
+        "stereo_scale": s,
         "valid_fraction": float(mask.mean()),
         "trusted_fraction_rect": float(trusted.mean()),
     }

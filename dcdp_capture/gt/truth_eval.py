@@ -2,18 +2,21 @@
 
 The error is the one the issue measures: inverse depth in the cropped original plane, in
 disparity pixels, e = f_rect · B · |1/Z − 1/Z_true|, inside the built mask. The true depth is
-brought onto the same cropped DP grid with the same mask-aware resampling as the built one.
+brought onto the same cropped DP grid by the fixed yardstick rule of gt/resample.py (full
+coverage, relative edge spread EDGE_REL_STD), whatever rule the build itself uses; its valid
+pixels are the "truth-valid" ones the kept share is counted against.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import cv2
 import numpy as np
 
 from ..imageio import read_image
 from ..session import Session
-from .resample import dp_grid, resample_masked
+from .resample import EDGE_REL_STD, dp_grid, resample_masked
 
 
 def pair_errors_px(session: Session, pair_id: str, sample: dict[str, np.ndarray], f_rect_px: float, baseline_mm: float, image_size: tuple[int, int]) -> tuple[np.ndarray, float]:
@@ -23,10 +26,16 @@ def pair_errors_px(session: Session, pair_id: str, sample: dict[str, np.ndarray]
     z_true = load_truth(session).depth(pair_id)
     dp_h, dp_w = read_image(session.dp_path(pair_id, "left")).shape
     grid = dp_grid(image_size, (dp_w, dp_h), session.config.gt.crop_px)
-    inv_true, ok = resample_masked(np.where(z_true > 0, 1.0 / np.maximum(z_true, 1e-9), 0.0), z_true > 0, grid)
+    inv_true, ok = truth_on_grid(z_true, grid)
     kept = (sample["mask"] > 0) & ok
     err = f_rect_px * baseline_mm / 1000.0 * np.abs(sample["inv_depth"] - inv_true)[kept]
     return err, float(kept.sum() / max(ok.sum(), 1))
+
+
+def truth_on_grid(z_true: np.ndarray, grid: Any) -> tuple[np.ndarray, np.ndarray]:
+    """True depth (H, W) metres of the original left plane -> (inverse depth 1/m, truth-valid mask) on ``grid``."""
+    inv = np.where(z_true > 0, 1.0 / np.maximum(z_true, 1e-9), 0.0)
+    return resample_masked(inv, z_true > 0, grid, max_rel_std=EDGE_REL_STD, min_coverage=1.0)
 
 
 def evaluate_shards_against_truth(session: Session, shard_paths: list) -> dict[str, Any]:
@@ -70,6 +79,7 @@ class TruthBackend:
     """
 
     name = "truth"
+    lr_sigma_px = 1.0  # its confidence is 1 everywhere: no left-right disagreement
 
     def __init__(self, session: Session, pair_id: str, geometry: Any):
         from ..sim import load_truth
@@ -88,3 +98,33 @@ class TruthBackend:
         P2[0, 3] = g.matrix("P2")[0, 3] * s
         d = self.truth.rectified_disparity(self.pair_id, g.matrix("R1"), g.matrix("R2"), P1, P2, (w, h))
         return d, np.ones_like(d)
+
+
+def right_view_unmatched(session: Session, pair_id: str, geometry: Any, tol_px: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels of the ORIGINAL left plane that no stereo can match: (margin, occluded), each (H, W) bool.
+
+    From the exact rectified disparity d at full resolution: the point of rectified pixel x lands
+    at x − d in the right view. ``margin``: outside the right rectified image or where it has no
+    source pixel (the left margin, the rectification's black border). ``occluded``: a nearer
+    point of the same row lands left of it (x' > x with x' − d(x') < x − d(x) − ``tol_px``), so the
+    right camera sees that one instead. Mapped to the original plane by the exact back-projection.
+    """
+    from ..calib.rectify import remap
+
+    w, h = (int(v) for v in geometry.calibration["rectified_size"])
+    d = TruthBackend(session, pair_id, geometry).disparity(np.zeros((h, w), np.uint8), np.zeros((h, w), np.uint8), 0)[0]
+    hit = d > 0
+    r = np.where(hit, np.arange(w, dtype=np.float32)[None, :] - d, np.inf)
+    right_min = np.minimum.accumulate(r[:, ::-1], axis=1)[:, ::-1]  # min over x' >= x
+    right_min = np.concatenate([right_min[:, 1:], np.full((h, 1), np.inf, np.float32)], axis=1)  # x' > x
+    occluded = hit & (r > right_min + tol_px)
+    source = remap(np.full(geometry.image_size[::-1], 255, np.uint8), geometry.maps["right_map1"], geometry.maps["right_map2"]) >= 254
+    ri = np.rint(np.where(hit, r, -1)).astype(np.int64)
+    inside = hit & (ri >= 0) & (ri < w)
+    lands = np.zeros((h, w), bool)
+    rows = np.broadcast_to(np.arange(h)[:, None], (h, w))
+    lands[inside] = source[rows[inside], ri[inside]]
+    margin = hit & ~lands
+    map_x, map_y = geometry.backproject_maps("exact")
+    to_original = lambda m: cv2.remap(m.astype(np.uint8), map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT) > 0  # noqa: E731
+    return to_original(margin), to_original(occluded & ~margin)

@@ -36,6 +36,7 @@ def _check_pair(left: np.ndarray, right: np.ndarray) -> None:
 class SgbmBackend:
     wls: bool = True
     name: str = "sgbm"
+    lr_sigma_px: float | None = field(default=None, init=False)  # its confidence (WLS map) is no px disagreement
 
     def disparity(self, left: np.ndarray, right: np.ndarray, max_disp: int = 256) -> tuple[np.ndarray, np.ndarray]:
         from .sgbm import sgbm_disparity
@@ -50,10 +51,13 @@ class NetworkBackend:
     device: str = "cpu"
     strip_pixels: float = 4e6
     name: str = field(init=False)
+    lr_sigma_px: float = field(default=1.0, init=False)  # confidence = exp(-|dL - dR| / lr_sigma_px); set from infer
 
     def __post_init__(self) -> None:
         from .checkpoint import load_model
+        from .infer import LR_SIGMA_PX
 
+        self.lr_sigma_px = LR_SIGMA_PX
         self.model = load_model(self.path)
         self.name = f"{self.model.cfg.name}:{self.path}"
         self.model.to(torch_device(self.device))

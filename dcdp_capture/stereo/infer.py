@@ -14,6 +14,8 @@ import torch.nn.functional as F
 
 from .model import STRIDE, DcdpStereo
 
+LR_SIGMA_PX = 1.0  # confidence = exp(-|left-right disagreement| / LR_SIGMA_PX), px of the input images
+
 
 def to_tensor(img: np.ndarray) -> torch.Tensor:
     """(H, W) or (H, W, 3) uint8/uint16/float image -> (1, 3, H, W) float32 in [0, 1]."""
@@ -90,7 +92,7 @@ def predict_tensor(
     return acc
 
 
-def lr_confidence(disp_left: np.ndarray, disp_right: np.ndarray, sigma_px: float = 1.0) -> np.ndarray:
+def lr_confidence(disp_left: np.ndarray, disp_right: np.ndarray, sigma_px: float = LR_SIGMA_PX) -> np.ndarray:
     """Left-right consistency in [0, 1]: exp(-|dL(x) - dR(x - dL(x))| / sigma); 0 where x - dL is off-image.
 
     disp_left: (H, W) left-referenced; disp_right: (H, W) right-referenced (x_left = x_right + d).

@@ -34,7 +34,7 @@ def test_session_build_with_sgbm_writes_valid_shards_and_resumes(truth_session):
         assert len(r) == 2 and attrs["backproject"] == "exact" and attrs["stereo_model"] == "sgbm"
         assert attrs["crop_px"] == 40 and attrs["dp_axis"] == "y" and "calibration_sha256" in attrs
         sample = r.read(0)
-    assert np.median(disparity_error_px(truth_session, "0001", sample)) < 1.0  # SGBM at 320x240, honest bound
+    assert np.median(disparity_error_px(truth_session, "0001", sample)) < 1.0  # SGBM at 640x480 (stereo_max_mpx), honest bound
     scores = evaluate_shards_against_truth(truth_session, [shard])
     assert scores["samples"] == 2 and scores["median_px"] < 1.0 and 20 < scores["kept_pct"] <= 100
     assert truth_session.manifest().stage_done("build-gt")
