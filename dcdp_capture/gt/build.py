@@ -37,7 +37,10 @@ def load_geometry(session: Session) -> Geometry:
 
 
 def pair_key(session: Session, pair_id: str, method: str, model: str) -> str:
-    """What a pair's result depends on; a changed input or setting means rebuilding it."""
+    """What a pair's result depends on; a changed input or setting means rebuilding it.
+
+    ``model`` is the backend's identity (``backend.identity``: for a network, its weights' hash).
+    """
     files = [session.find_image("scenes", s, pair_id) for s in ("left", "right")]
     files += [session.dp_path(pair_id, s) for s in ("left", "right")] + [session.mask_path(pair_id)]
     record = {
@@ -125,7 +128,7 @@ def build_session(
         raise SessionError(f"{session.out_dir / 'maps_full.npz'} is missing; run `dcdp calibrate {session.root}` first.")
     from ..stereo.backends import get_backend
 
-    get_backend(model, device)  # e.g. no shipped weights: one sentence, before any work
+    identity = get_backend(model, device).identity  # e.g. no shipped weights: one sentence, before any work
     rejected = rejected_pairs(session)  # `dcdp annotate` rejections: left out of the shards, files kept
     ids = [pid for pid in session.complete_pairs("scenes") if pid not in rejected]
     inventory = session.inventory()
@@ -135,7 +138,7 @@ def build_session(
         raise SessionError(f"{session.root} has no complete scene pairs to build (capture or simulate some first).")
     todo, keys = [], {}
     for pid in ids:
-        keys[pid] = pair_key(session, pid, method, model)
+        keys[pid] = pair_key(session, pid, method, identity)
         if force or _stored_key(_pair_path(session, pid)) != keys[pid]:
             todo.append(pid)
     say(f"build-gt: {len(ids)} scene pairs, {len(ids) - len(todo)} already built, backend {model}, back-projection {method}"

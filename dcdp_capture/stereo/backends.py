@@ -38,6 +38,11 @@ class SgbmBackend:
     name: str = "sgbm"
     lr_sigma_px: float | None = field(default=None, init=False)  # its confidence (WLS map) is no px disagreement
 
+    @property
+    def identity(self) -> str:
+        """What its results depend on (build-gt's resume keys): the method and its fixed parameters."""
+        return self.name
+
     def disparity(self, left: np.ndarray, right: np.ndarray, max_disp: int = 256) -> tuple[np.ndarray, np.ndarray]:
         from .sgbm import sgbm_disparity
 
@@ -61,6 +66,13 @@ class NetworkBackend:
         self.model = load_model(self.path)
         self.name = f"{self.model.cfg.name}:{self.path}"
         self.model.to(torch_device(self.device))
+
+    @property
+    def identity(self) -> str:
+        """What its results depend on: the weights' content, not their path (new shipped weights rebuild)."""
+        from ..fsutil import sha256_file
+
+        return f"{self.model.cfg.name}:sha256:{sha256_file(self.path)}"
 
     def disparity(self, left: np.ndarray, right: np.ndarray, max_disp: int = 256) -> tuple[np.ndarray, np.ndarray]:
         from .infer import predict

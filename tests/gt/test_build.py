@@ -64,3 +64,21 @@ def test_cli_errors(run_cli, truth_session, tmp_path, monkeypatch):
     (truth_session.out_dir / "calibration.json").unlink()
     result = run_cli("build-gt", str(truth_session.root), "--model", "sgbm")
     assert result.exit_code == 2 and "run `dcdp calibrate" in result.stderr
+
+
+def test_new_weights_at_the_same_path_rebuild_the_pairs(truth_session, tmp_path):
+    """The resume key holds the weights' hash, not their path: retrained (or newly shipped) weights rebuild."""
+    import torch
+
+    from dcdp_capture.stereo.checkpoint import save_checkpoint
+    from dcdp_capture.stereo.model import create_model
+
+    torch.set_num_threads(1)
+    ckpt = tmp_path / "net.pt"
+    torch.manual_seed(0)
+    save_checkpoint(ckpt, create_model("dcdp-stereo-xs"))
+    assert build_session(truth_session, model=str(ckpt))["rebuilt_now"] == 2
+    assert build_session(truth_session, model=str(ckpt))["rebuilt_now"] == 0
+    torch.manual_seed(1)
+    save_checkpoint(ckpt, create_model("dcdp-stereo-xs"))
+    assert build_session(truth_session, model=str(ckpt))["rebuilt_now"] == 2
