@@ -40,8 +40,10 @@ class SgbmBackend:
 
     @property
     def identity(self) -> str:
-        """What its results depend on (build-gt's resume keys): the method and its fixed parameters."""
-        return self.name
+        """What its results depend on (build-gt's resume keys): the method and the code's revision."""
+        from .sgbm import REVISION
+
+        return f"{self.name}:r{REVISION}"
 
     def disparity(self, left: np.ndarray, right: np.ndarray, max_disp: int = 256) -> tuple[np.ndarray, np.ndarray]:
         from .sgbm import sgbm_disparity

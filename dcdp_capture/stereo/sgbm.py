@@ -1,7 +1,12 @@
 """Classical fallback and comparison: OpenCV StereoSGBM + WLS filtering (opencv-contrib).
 
-The raw SGBM map has holes (occlusions, textureless areas, the left border where x < max
-disparity); the WLS filter (Min et al. 2014, guided by the left image, with the right-view
+OpenCV's SGBM leaves the left band x < numDisparities without an answer (it only searches
+matches that stay inside the right image for every candidate disparity). Both views are
+therefore padded on the left by the search range (constant black) and the result cropped, so a
+pixel of that band gets its disparity whenever its true match lies inside the right image; where
+it does not, the left-right check fails and the confidence says so.
+
+The raw SGBM map still has holes (occlusions, textureless areas); the WLS filter (Min et al. 2014, guided by the left image, with the right-view
 matcher for its left-right check) fills most of them edge-aware. What is left is filled
 from the background side of each row (occlusions belong to the farther surface), so the
 output is dense and finite. Confidence is the WLS filter's own left-right map, 0 at filled
@@ -12,6 +17,9 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+
+# bumped whenever a change alters the output (build-gt's resume keys hold it): 2 = the left padding
+REVISION = 2
 
 
 def _rgb8(img: np.ndarray) -> np.ndarray:
@@ -64,8 +72,9 @@ def sgbm_disparity(
     The parameters are those of OpenCV's disparity_filtering sample (window 3, P1 = 24·w²,
     P2 = 96·w², 3-way SGBM, WLS lambda 8000 and sigma 1.5), not tuned on any benchmark.
     """
-    gl, gr = _rgb8(left), _rgb8(right)
     num = int(np.ceil(max(16, max_disp) / 16.0) * 16)  # SGBM wants a multiple of 16
+    pad = lambda img: cv2.copyMakeBorder(_rgb8(img), 0, 0, num, 0, cv2.BORDER_CONSTANT, value=(0, 0, 0))  # noqa: E731
+    gl, gr = pad(left), pad(right)
     matcher = cv2.StereoSGBM_create(
         minDisparity=0,
         numDisparities=num,
@@ -94,6 +103,7 @@ def sgbm_disparity(
         disp = raw_left.astype(np.float32) / 16.0
         valid = raw_left >= 0
         conf = valid.astype(np.float32)
+    disp, valid, conf = disp[:, num:], valid[:, num:], conf[:, num:]  # drop the padding
     disp = fill_holes_background(np.where(valid, disp, 0).astype(np.float32), valid)
     conf = np.where(valid, np.clip(conf, 0.0, 1.0), 0.0).astype(np.float32)
     return np.clip(disp, 0.0, float(num)).astype(np.float32), conf

@@ -73,3 +73,12 @@ def test_shipped_weights_are_trained():
             assert d.shape == p.disp.shape and np.isfinite(d).all() and conf.min() >= 0 and conf.max() <= 1
             epe[name].append(float(np.abs(d - p.disp)[p.nonocc].mean()))
     assert np.mean(epe["net"]) < np.mean(epe["sgbm"]), epe
+
+
+@pytest.mark.parametrize("wls", [True, False])
+def test_sgbm_answers_in_the_left_band(wls):
+    """x < max_disp: OpenCV alone leaves it empty; with the left padding the true match is found there."""
+    left, right = _textured_pair(7)
+    disp, conf = sgbm_disparity(left, right, 32, wls=wls)
+    band = np.abs(disp[10:-10, 10:32] - 7)  # x in [10, 32): the match x - 7 lies inside the right image
+    assert np.median(band) < 0.5 and conf[10:-10, 10:32].mean() > 0.5
