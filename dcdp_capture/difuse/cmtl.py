@@ -5,7 +5,7 @@ Stages (``dcdp train --stage dp|rgb|joint``, or ``--cmtl`` for all three):
 1. dp: the DP-only variant on DP -> depth (RGB-DP-D shards, their RGB unused);
 2. rgb: the RGB-only variant on RGB-D data (RGB-D shards, or any dcdp shard without its DP);
 3. joint: DiFuse-Net with ``dp_encoder.*`` from stage 1 and ``rgb_encoder.*`` from stage 2;
-   fusion and decoder freshly initialised (Kaiming), whatever the stages' decoders learned.
+   fusion and decoder freshly initialised (as in a new model), whatever the stages' decoders learned.
 
 :func:`init_from_stages` is the only place that moves weights between models (like timm's
 one ``load_pretrained``): it copies every parameter and buffer under a prefix, refuses a
@@ -33,23 +33,25 @@ DP_STAGE_KEYS = ("window", "dp_axis", "dp_sign", "attention_values", "dp_kernel"
                  "dp_attention", "attention_span", "attention_direction", "cost_volume_px")
 
 
-def kaiming_init(module: nn.Module) -> int:
-    """Fresh initialisation: convs and linears Kaiming-normal (fan_out, ReLU gain), biases 0, BN
-    weight 1 / bias 0 / running stats reset, PReLU slopes 0.25. Returns the tensors touched."""
+def fresh_init(module: nn.Module) -> int:
+    """Re-draw every parameter and buffer of ``module`` as a freshly built model has them.
+
+    Each submodule's own ``reset_parameters`` (PyTorch's defaults: convs Kaiming-uniform with
+    a = sqrt(5), i.e. std 1 / sqrt(3 fan_in), biases uniform in ±1 / sqrt(fan_in); BN weight 1,
+    bias 0, running statistics reset; PReLU 0.25), so the joint stage's new parts start like a
+    from-scratch DiFuse-Net's. Not Kaiming-normal with fan-out (this module's first choice): on
+    the one-channel sigmoid heads of the decoder (fan-out = 9) that gives pre-sigmoid values of
+    std ~5, 15-37 % of the pixels beyond |z| > 4 where the sigmoid's gradient is < 0.02, and the
+    joint stage did not learn (docs/train.md, CmTL). Returns the tensors touched.
+    """
     touched = 0
     for m in module.modules():
-        if isinstance(m, (nn.Conv2d, nn.Linear)):
-            nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
-            touched += 1
-            if m.bias is not None:
-                nn.init.zeros_(m.bias)
-                touched += 1
-        elif isinstance(m, nn.modules.batchnorm._BatchNorm):
+        if isinstance(m, nn.modules.batchnorm._BatchNorm):
             m.reset_parameters()  # weight 1, bias 0, running mean 0 / var 1
             touched += 2
-        elif isinstance(m, nn.PReLU):
-            nn.init.constant_(m.weight, 0.25)
-            touched += 1
+        elif isinstance(m, (nn.Conv2d, nn.Linear, nn.PReLU)):
+            m.reset_parameters()
+            touched += sum(1 for _ in m.parameters(recurse=False))
     return touched
 
 
@@ -107,21 +109,26 @@ def init_from_stages(model: nn.Module, dp_checkpoint: str | Path | None = None,
         report["sources"][stage] = {"checkpoint": str(path), "model": record["model_name"]}
         say(f"CmTL: {len(keys)} tensors of {TRANSFERRED[stage].rstrip('.')} from {path} ({record['model_name']})")
     for part in REINITIALISED:
-        report["reinitialised"][part] = kaiming_init(getattr(model, part))
+        report["reinitialised"][part] = fresh_init(getattr(model, part))
     return report
 
 
 def run_cmtl(data: list[Path], out_dir: Path, cfg, rgb_data: list[Path] | None = None,
-             epochs: tuple[int, int, int] | None = None, progress: Say | None = None) -> dict[str, Any]:
-    """The three stages into ``out_dir/{dp,rgb,joint}``; each stage's best.pt feeds the joint one.
+             epochs: tuple[int, int, int] | None = None, progress: Say | None = None,
+             stage_checkpoint: str = "best") -> dict[str, Any]:
+    """The three stages into ``out_dir/{dp,rgb,joint}``; each stage's checkpoint feeds the joint one.
 
     ``cfg`` is a ``trainer.TrainConfig`` whose ``model`` is the joint model (default "difuse");
     ``rgb_data`` is the RGB-D data of stage 2 (default: ``data`` without its DP); ``epochs`` per
-    stage (default ``cfg.epochs`` for each). Re-running resumes every stage (trainer semantics).
+    stage (default ``cfg.epochs`` for each). ``stage_checkpoint`` "best" (the stage's lowest
+    validation 1-SRCC, ``dcdp train --cmtl``) or "last" (its final epoch: no choice made on the
+    validation split, as tools/bench_difuse.py compares). Re-running resumes every stage.
     """
     from .model import create_model
     from .trainer import train
 
+    if stage_checkpoint not in ("best", "last"):
+        raise DcdpError(f"stage_checkpoint must be 'best' or 'last', not {stage_checkpoint!r}.")
     say = progress or (lambda _m: None)
     e_dp, e_rgb, e_joint = epochs or (cfg.epochs,) * 3
     joint_cfg = dataclasses.asdict(create_model(cfg.model, **cfg.model_overrides).config)
@@ -134,7 +141,7 @@ def run_cmtl(data: list[Path], out_dir: Path, cfg, rgb_data: list[Path] | None =
     runs["rgb"] = train(rgb_data or data, out_dir / "rgb", dataclasses.replace(cfg, model="rgb", epochs=e_rgb, model_overrides={},
                                                                                init_dp=None, init_rgb=None), progress)
     say(f"CmTL stage 3/3: joint ({cfg.model})")
-    runs["joint"] = train(data, out_dir / "joint", dataclasses.replace(cfg, epochs=e_joint, init_dp=runs["dp"]["best_checkpoint"],
-                                                                       init_rgb=runs["rgb"]["best_checkpoint"]), progress)
+    init = {f"init_{s}": str(out_dir / s / f"{stage_checkpoint}.pt") for s in ("dp", "rgb")}
+    runs["joint"] = train(data, out_dir / "joint", dataclasses.replace(cfg, epochs=e_joint, **init), progress)
     return {"stages": runs, "best_checkpoint": runs["joint"]["best_checkpoint"], "last": runs["joint"]["last"],
             "run": str(out_dir), "epochs_done": runs["joint"]["epochs_done"]}

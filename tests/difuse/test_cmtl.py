@@ -8,7 +8,7 @@ import math
 import pytest
 import torch
 
-from dcdp_capture.difuse.cmtl import init_from_stages, kaiming_init
+from dcdp_capture.difuse.cmtl import fresh_init, init_from_stages
 from dcdp_capture.difuse.model import create_model
 from dcdp_capture.difuse.trainer import load_checkpoint, save_checkpoint
 from dcdp_capture.errors import DcdpError
@@ -59,12 +59,32 @@ def test_encoders_are_copied_and_fusion_and_decoder_reinitialised(stages):
     assert all(torch.count_nonzero(after[k]) == 0 for k in bn_means)
 
 
-def test_kaiming_normal_fan_out():
+def test_fresh_init_is_a_new_models_initialisation():
     torch.manual_seed(0)
     conv = torch.nn.Conv2d(64, 128, 3)
-    kaiming_init(torch.nn.Sequential(conv))
-    std = math.sqrt(2.0 / (128 * 9))  # gain sqrt(2) / sqrt(fan_out)
-    assert abs(conv.weight.std().item() - std) / std < 0.05 and torch.count_nonzero(conv.bias) == 0
+    with torch.no_grad():
+        conv.weight.fill_(1.0)
+        conv.bias.fill_(1.0)
+    fresh_init(torch.nn.Sequential(conv))
+    fan_in = 64 * 9
+    std = 1 / math.sqrt(3 * fan_in)  # PyTorch's default: Kaiming-uniform, a = sqrt(5)
+    assert abs(conv.weight.std().item() - std) / std < 0.05
+    assert conv.bias.abs().max() <= 1 / math.sqrt(fan_in) and conv.bias.abs().max() < 1.0
+
+
+def test_reinitialised_heads_start_unsaturated(stages):
+    """The joint stage's fresh decoder must not start with its sigmoid saturated (a Kaiming fan-out
+    init of the one-channel heads did: a third of the pixels at |z| > 4, and the stage did not learn)."""
+    root, _, _ = stages
+    torch.manual_seed(4)
+    joint = create_model("difuse", dp_axis="x")
+    init_from_stages(joint, root / "dp.pt", root / "rgb.pt")
+    seen = {}
+    joint.decoder.blocks[-1].head.register_forward_hook(lambda _m, _i, out: seen.setdefault("z", out))
+    with torch.no_grad():
+        joint.train()(torch.rand(2, 3, 64, 96), torch.rand(2, 1, 64, 96), torch.rand(2, 1, 64, 96))
+    z = seen["z"]
+    assert (z.abs() > 4).float().mean().item() < 0.01  # sigmoid'(4) = 0.018
 
 
 def test_wrong_sources_are_refused(stages, tmp_path):
@@ -139,3 +159,20 @@ def test_a_cost_volume_dp_stage_loads_into_the_stereo_baseline(tmp_path):
     assert report["copied"]["dp"] == len([k for k in stereo.state_dict() if k.startswith("dp_encoder.")])
     with pytest.raises(DcdpError, match="does not match"):
         init_from_stages(create_model("difuse"), dp_checkpoint=tmp_path / "dp.pt")  # WBiPAM vs cost volume
+
+
+def test_run_cmtl_can_chain_the_stages_final_checkpoints(tmp_path):
+    """stage_checkpoint="last": the joint stage starts from each stage's final epoch (no validation choice)."""
+    from dcdp_capture.difuse.cmtl import run_cmtl
+    from dcdp_capture.difuse.trainer import TrainConfig
+
+    torch.set_num_threads(1)
+    shard = write_shard(tmp_path / "a.h5", "s1", 5, size=(64, 64))
+    cfg = TrainConfig(crop_wh=(64, 64), batch_size=2, lr=5e-4)
+    result = run_cmtl([shard], tmp_path / "c", cfg, epochs=(2, 1, 1), stage_checkpoint="last")
+    joint_cfg = json.loads((tmp_path / "c" / "joint" / "config.json").read_text())["train"]
+    assert joint_cfg["init_dp"] == str(tmp_path / "c" / "dp" / "last.pt")
+    assert joint_cfg["init_rgb"] == str(tmp_path / "c" / "rgb" / "last.pt")
+    assert result["stages"]["dp"]["epochs_done"] == 2 and result["epochs_done"] == 1
+    with pytest.raises(DcdpError, match="'best' or 'last'"):
+        run_cmtl([shard], tmp_path / "d", cfg, stage_checkpoint="final")
