@@ -37,7 +37,9 @@ def _model_choices() -> list[str]:
 @click.option("--model", default=None, type=click.Choice(_model_choices()), help=MODEL_HELP)
 @click.option("--stage", type=click.Choice(["dp", "rgb", "joint"]),
               help="One CmTL stage: dp (DP-only on DP->D), rgb (RGB-only on RGB-D), joint (needs --init-dp/--init-rgb).")
-@click.option("--cmtl", is_flag=True, help="Run the three CmTL stages dp -> rgb -> joint, each stage's best.pt feeding the joint one.")
+@click.option("--cmtl", is_flag=True, help="Run the three CmTL stages dp -> rgb -> joint, each stage's checkpoint feeding the joint one.")
+@click.option("--stage-checkpoint", type=click.Choice(["best", "last"]), default="best", show_default=True,
+              help="--cmtl: which checkpoint of each stage the joint stage starts from (last = no choice on the validation split).")
 @click.option("--init-dp", type=click.Path(exists=True, dir_okay=False, path_type=Path), help="Joint stage: DP encoder from this checkpoint.")
 @click.option("--init-rgb", type=click.Path(exists=True, dir_okay=False, path_type=Path), help="Joint stage: RGB encoder from this checkpoint.")
 @click.option("--rgb-data", multiple=True, type=click.Path(exists=True, dir_okay=False, path_type=Path),
@@ -47,15 +49,16 @@ def _model_choices() -> list[str]:
 @click.option("--batch-size", default=4, show_default=True, type=click.IntRange(1, 4096))
 @click.option("--lr", default=1e-4, show_default=True, type=float, help="Initial learning rate (polynomial decay, power 0.9).")
 @click.option("--seed", default=0, show_default=True)
+@click.option("--lam", default=30.0, show_default=True, type=click.FloatRange(0.0), help="Weight λ of the gradient-matching term (30 = the paper; "
+              "0 = the scale-and-shift-invariant MAE alone, as in docs/train.md's seeds comparison).")
 @click.option("--lam-delay", default=0.0, show_default=True, type=click.FloatRange(0.0, 1.0),
-              help="Fraction of the steps trained without the gradient term before λ = 30 applies (0 = the paper; "
-                   "0.5 lets a network trained from scratch learn the DP cue, docs/train.md).")
+              help="Fraction of the steps trained without the gradient term before λ applies (0 = the paper; docs/train.md).")
 @click.option("--workers", default=0, show_default=True, type=click.IntRange(0, 64), help="DataLoader worker processes.")
 @device_option
 @click.option("--dry-run", is_flag=True, help="Print the model's parameters and exit.")
 @json_option
-def train(data, out_dir, model, stage, cmtl, init_dp, init_rgb, rgb_data, size, epochs, batch_size, lr, seed, lam_delay, workers, device,
-          dry_run, as_json) -> None:
+def train(data, out_dir, model, stage, cmtl, stage_checkpoint, init_dp, init_rgb, rgb_data, size, epochs, batch_size, lr, seed, lam,
+          lam_delay, workers, device, dry_run, as_json) -> None:
     """Train a depth network on RGB-DP-D shards (one model, one CmTL stage, or all three)."""
     from ..difuse.model import describe_model
 
@@ -68,13 +71,14 @@ def train(data, out_dir, model, stage, cmtl, init_dp, init_rgb, rgb_data, size, 
         raise click.UsageError("--data and --out are required (except with --dry-run).")
     from ..difuse.trainer import TrainConfig, train as run_train
 
-    cfg = TrainConfig(model=model, crop_wh=size, epochs=epochs, batch_size=batch_size, lr=lr, seed=seed, lam_delay=lam_delay,
+    cfg = TrainConfig(model=model, crop_wh=size, epochs=epochs, batch_size=batch_size, lr=lr, seed=seed, lam=lam, lam_delay=lam_delay,
                       device=device, workers=workers,
                       init_dp=None if init_dp is None else str(init_dp), init_rgb=None if init_rgb is None else str(init_rgb))
     if cmtl:
         from ..difuse.cmtl import run_cmtl
 
-        result = run_cmtl(_expand(data), out_dir, cfg, rgb_data=_expand(rgb_data) or None, progress=progress)
+        result = run_cmtl(_expand(data), out_dir, cfg, rgb_data=_expand(rgb_data) or None, progress=progress,
+                          stage_checkpoint=stage_checkpoint)
     else:
         result = run_train(_expand(data), out_dir, cfg, progress=progress)
     from ..difuse.distributed import is_main_process

@@ -126,6 +126,20 @@ def test_cmtl_runs_the_three_stages_end_to_end(run_cli, tmp_path):
     assert result.exit_code == 0, result.output
 
 
+def test_cmtl_cli_last_checkpoints_and_lam(run_cli, tmp_path):
+    """--stage-checkpoint last chains the stages' final checkpoints; --lam reaches every stage's config."""
+    torch.set_num_threads(1)
+    shard = write_shard(tmp_path / "a.h5", "s1", 5, size=(64, 64))
+    out = tmp_path / "cmtl"
+    result = run_cli("train", "--data", shard, "--out", out, "--cmtl", "--stage-checkpoint", "last", "--lam", "0",
+                     "--size", "64x64", "--epochs", "1", "--batch-size", "2")
+    assert result.exit_code == 0, result.output
+    joint_cfg = json.loads((out / "joint" / "config.json").read_text())["train"]
+    assert joint_cfg["init_dp"] == str(out / "dp" / "last.pt") and joint_cfg["init_rgb"] == str(out / "rgb" / "last.pt")
+    assert all(json.loads((out / s / "config.json").read_text())["train"]["lam"] == 0.0 for s in ("dp", "rgb", "joint"))
+    assert run_cli("train", "--dry-run", "--lam", "-1").exit_code == 2
+
+
 @pytest.mark.parametrize("args,message", [
     (["--stage", "joint"], "needs --init-dp"),
     (["--stage", "dp", "--model", "rgb"], "trains the 'dp' variant"),
