@@ -46,10 +46,13 @@ from dcdp_capture.gt.build import build_session, load_geometry  # noqa: E402
 from dcdp_capture.gt.pair import build_pair  # noqa: E402
 from dcdp_capture.gt.truth_eval import (  # noqa: E402
     TruthBackend,
+    any_under,
     evaluate_shards_against_truth,
+    pair_error_map_px,
     pair_errors_px,
     right_view_unmatched,
-    truth_on_grid,
+    sample_grid,
+    true_inv_depth_on_grid,
 )
 from dcdp_capture.session import Session  # noqa: E402
 
@@ -58,6 +61,14 @@ BOARD = BoardConfig(cols=9, rows=6, square_mm=25.0)
 
 def say(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
+
+
+def emit_json(results: dict, path: Path | None) -> None:
+    """The results as JSON on stdout, and into ``path`` when given."""
+    text = json.dumps(results, indent=2)
+    print(text)
+    if path:
+        path.write_text(text + "\n")
 
 
 def sim_session(cache: Path, name: str, size: tuple[int, int], pairs: int, views: int, seed: int, k1: float) -> Session:
@@ -79,30 +90,15 @@ def sim_session(cache: Path, name: str, size: tuple[int, int], pairs: int, views
 
 
 def error_map_px(session: Session, pair_id: str, sample: dict, g) -> np.ndarray:
-    """(H, W) error in disparity px on the sample grid, NaN outside mask ∩ truth (as gt/truth_eval.py)."""
-    from dcdp_capture.gt.resample import dp_grid
-    from dcdp_capture.imageio import read_image
-    from dcdp_capture.sim import load_truth
-
-    z = load_truth(session).depth(pair_id)
-    dp_h, dp_w = read_image(session.dp_path(pair_id, "left")).shape
-    grid = dp_grid(g.image_size, (dp_w, dp_h), session.config.gt.crop_px)
-    inv_true, ok = truth_on_grid(z, grid)
-    err = g.f_rect_px * g.baseline_mm / 1000.0 * np.abs(sample["inv_depth"] - inv_true)
-    return np.where((sample["mask"] > 0) & ok, err, np.nan)
+    """(H, W) error in disparity px on the sample grid, NaN outside mask ∩ truth (gt/truth_eval.py)."""
+    return pair_error_map_px(session, pair_id, sample, g.f_rect_px, g.baseline_mm, g.image_size)[0]
 
 
 def near_true_edge(session: Session, pair_id: str, g, radius: int = 3) -> np.ndarray:
     """(H, W) bool on the sample grid: within ``radius`` px of a true depth edge (> 5 % jump) or of no truth."""
     import cv2
 
-    from dcdp_capture.gt.resample import dp_grid
-    from dcdp_capture.imageio import read_image
-    from dcdp_capture.sim import load_truth
-
-    z = load_truth(session).depth(pair_id)
-    dp_h, dp_w = read_image(session.dp_path(pair_id, "left")).shape
-    inv, ok = truth_on_grid(z, dp_grid(g.image_size, (dp_w, dp_h), session.config.gt.crop_px))
+    inv, ok = true_inv_depth_on_grid(session, pair_id, g.image_size)
     jump = np.maximum(np.abs(np.diff(inv, axis=1, prepend=inv[:, :1])), np.abs(np.diff(inv, axis=0, prepend=inv[:1])))
     edge = ((jump > 0.05 * np.maximum(inv, 1e-6)) | ~ok).astype(np.uint8)
     return cv2.dilate(edge, np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)) > 0
@@ -136,15 +132,8 @@ def truth_backend_scores(session: Session, method: str) -> dict:
 
 def no_match_on_grid(session: Session, pair_id: str, g) -> np.ndarray:
     """(H, W) bool on the sample grid: some full-resolution pixel under it has no match in the right view."""
-    import cv2
-
-    from dcdp_capture.gt.resample import dp_grid
-    from dcdp_capture.imageio import read_image
-
     margin, occluded = right_view_unmatched(session, pair_id, g)
-    dp_h, dp_w = read_image(session.dp_path(pair_id, "left")).shape
-    grid = dp_grid(g.image_size, (dp_w, dp_h), session.config.gt.crop_px)
-    return grid.crop(cv2.resize((margin | occluded).astype(np.float32), grid.dp_size, interpolation=cv2.INTER_AREA)) > 1e-3
+    return any_under(margin | occluded, sample_grid(session, pair_id, g.image_size))
 
 
 def built_zone_scores(session: Session, no_match: dict[str, np.ndarray]) -> dict:
@@ -306,10 +295,7 @@ def main() -> int:
         results["phone_12mp_exact_disparity"] = bench_phone_backprojection(args.cache, args.phone_pairs, args.seed, args.k1)
     if not args.skip_speed:
         results["build_time_640x480_20_pairs"] = bench_build_time(args.cache, args.seed)
-    text = json.dumps(results, indent=2)
-    print(text)
-    if args.json:
-        args.json.write_text(text + "\n")
+    emit_json(results, args.json)
     return 0
 
 

@@ -27,27 +27,22 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
-import json
 import os
 import sys
 import tempfile
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tools"))
 
-from bench_build_gt import sim_session  # noqa: E402
+from bench_build_gt import emit_json, sim_session  # noqa: E402
 from dcdp_capture.gt.build import load_geometry  # noqa: E402
 from dcdp_capture.gt.pair import build_pair  # noqa: E402
-from dcdp_capture.gt.resample import dp_grid  # noqa: E402
-from dcdp_capture.gt.truth_eval import TruthBackend, right_view_unmatched, truth_on_grid  # noqa: E402
-from dcdp_capture.imageio import read_image  # noqa: E402
+from dcdp_capture.gt.truth_eval import TruthBackend, any_under, right_view_unmatched, sample_grid, true_inv_depth_on_grid  # noqa: E402
 from dcdp_capture.session import Session  # noqa: E402
-from dcdp_capture.sim import load_truth  # noqa: E402
 
 
 class CachedBackend:
@@ -111,12 +106,10 @@ def probe(session: Session, model: str, cache: Path, pairs: int | None) -> dict:
             backend = CachedBackend(get_backend(model), cache / "stereo", f"{session.root.name}_{Path(model).name}")
         built = build_pair(session, pid, g, backend, "exact")
         every = build_pair(session, pid, g, TrustAll(backend), "exact")["sample"]
-        dp_h, dp_w = read_image(session.dp_path(pid, "left")).shape
-        grid = dp_grid(g.image_size, (dp_w, dp_h), session.config.gt.crop_px)
-        inv_true, ok = truth_on_grid(load_truth(session).depth(pid), grid)
+        grid = sample_grid(session, pid, g.image_size)
+        inv_true, ok = true_inv_depth_on_grid(session, pid, g.image_size)
         margin, occluded = right_view_unmatched(session, pid, g)
-        cover = lambda m: grid.crop(cv2.resize(m.astype(np.float32), grid.dp_size, interpolation=cv2.INTER_AREA))  # noqa: E731
-        no_match = ok & ((cover(margin) > 1e-3) | (cover(occluded) > 1e-3))
+        no_match = ok & (any_under(margin, grid) | any_under(occluded, grid))
         s = built["sample"]
         mask = ok & (s["mask"] > 0)
         err = fb * np.abs(s["inv_depth"] - inv_true)
@@ -124,7 +117,7 @@ def probe(session: Session, model: str, cache: Path, pairs: int | None) -> dict:
         matchable = ok & ~no_match
         add("truth_valid", ok)
         add("no_match", no_match)
-        add("no_match_margin", ok & (cover(margin) > 1e-3))
+        add("no_match_margin", ok & any_under(margin, grid))
         add("no_match_kept", no_match & mask)
         add("kept", mask)
         add("kept_bad2", mask & (err > 2))
@@ -165,10 +158,7 @@ def main() -> int:
     session = with_gt(session, dict(kv.split("=", 1) for kv in args.set))
     out = {"session": session.root.name, "model": args.model, "gt": dataclasses.asdict(session.config.gt),
            **probe(session, args.model, args.cache, args.pairs)}
-    text = json.dumps(out, indent=2)
-    print(text)
-    if args.json:
-        args.json.write_text(text + "\n")
+    emit_json(out, args.json)
     return 0
 
 

@@ -14,7 +14,6 @@ to DiFuse-Net's parameter count, so that a difference in accuracy is not a diffe
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import torch
@@ -22,6 +21,7 @@ from torch import nn
 
 from ..errors import ConfigError
 from .blocks import ConvBnAct
+from .configs import replace_checked
 from .decoder import UNetDecoder
 
 
@@ -47,11 +47,7 @@ class DPNetConfig:
         return [self.width * 2 ** i for i in range(self.levels)]
 
     def replace(self, **overrides) -> "DPNetConfig":
-        names = {f.name for f in dataclasses.fields(self)}
-        unknown = sorted(set(overrides) - names)
-        if unknown:
-            raise ConfigError(f"unknown DPNet option(s) {', '.join(unknown)}; valid: {', '.join(sorted(names))}.")
-        return dataclasses.replace(self, **overrides)
+        return replace_checked(self, "DPNet", **overrides)
 
 
 class DPNet(nn.Module):

@@ -14,6 +14,15 @@ from dataclasses import dataclass
 
 from ..errors import ConfigError
 
+
+def replace_checked(config, what: str, **overrides):
+    """A copy of a config dataclass with some fields changed; unknown names fail with the list of valid ones."""
+    names = {f.name for f in dataclasses.fields(config)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ConfigError(f"unknown {what} option(s) {', '.join(unknown)}; valid: {', '.join(sorted(names))}.")
+    return dataclasses.replace(config, **overrides)
+
 # EfficientNet-Lite3 as timm builds tf_efficientnet_lite3 (channel multiplier 1.2, depth
 # multiplier 1.4, first and last stage depth fixed, channels rounded to multiples of 8):
 # (repeats, out channels, kernel, stride); stage 0 is depthwise-separable, the rest
@@ -142,12 +151,7 @@ class DiFuseConfig:
         return [table[f] for f in factors]
 
     def replace(self, **overrides) -> "DiFuseConfig":
-        """A copy with some fields changed; unknown names fail with the list of valid ones."""
-        names = {f.name for f in dataclasses.fields(self)}
-        unknown = sorted(set(overrides) - names)
-        if unknown:
-            raise ConfigError(f"unknown model option(s) {', '.join(unknown)}; valid: {', '.join(sorted(names))}.")
-        return dataclasses.replace(self, **overrides)
+        return replace_checked(self, "model", **overrides)
 
 
 def default_config(variant: str = "difuse", **overrides) -> DiFuseConfig:

@@ -16,26 +16,46 @@ import numpy as np
 
 from ..imageio import read_image
 from ..session import Session
-from .resample import EDGE_REL_STD, dp_grid, resample_masked
+from .resample import EDGE_REL_STD, DpGrid, dp_grid, resample_masked
 
 
-def pair_errors_px(session: Session, pair_id: str, sample: dict[str, np.ndarray], f_rect_px: float, baseline_mm: float, image_size: tuple[int, int]) -> tuple[np.ndarray, float]:
-    """(errors inside the mask, fraction of the truth-valid pixels the mask keeps)."""
-    from ..sim import load_truth
-
-    z_true = load_truth(session).depth(pair_id)
+def sample_grid(session: Session, pair_id: str, image_size: tuple[int, int]) -> DpGrid:
+    """The cropped DP grid of one pair's sample: its DP views' size, the session's crop."""
     dp_h, dp_w = read_image(session.dp_path(pair_id, "left")).shape
-    grid = dp_grid(image_size, (dp_w, dp_h), session.config.gt.crop_px)
-    inv_true, ok = truth_on_grid(z_true, grid)
-    kept = (sample["mask"] > 0) & ok
-    err = f_rect_px * baseline_mm / 1000.0 * np.abs(sample["inv_depth"] - inv_true)[kept]
-    return err, float(kept.sum() / max(ok.sum(), 1))
+    return dp_grid(image_size, (dp_w, dp_h), session.config.gt.crop_px)
 
 
 def truth_on_grid(z_true: np.ndarray, grid: Any) -> tuple[np.ndarray, np.ndarray]:
     """True depth (H, W) metres of the original left plane -> (inverse depth 1/m, truth-valid mask) on ``grid``."""
     inv = np.where(z_true > 0, 1.0 / np.maximum(z_true, 1e-9), 0.0)
     return resample_masked(inv, z_true > 0, grid, max_rel_std=EDGE_REL_STD, min_coverage=1.0)
+
+
+def true_inv_depth_on_grid(session: Session, pair_id: str, image_size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """The simulator's true inverse depth (1/m) and the truth-valid mask, both on the pair's sample grid."""
+    from ..sim import load_truth
+
+    return truth_on_grid(load_truth(session).depth(pair_id), sample_grid(session, pair_id, image_size))
+
+
+def any_under(full_mask: np.ndarray, grid: DpGrid) -> np.ndarray:
+    """(H, W) bool on ``grid``: some full-resolution pixel under the output pixel is set."""
+    return grid.crop(cv2.resize(full_mask.astype(np.float32), grid.dp_size, interpolation=cv2.INTER_AREA)) > 1e-3
+
+
+def pair_error_map_px(session: Session, pair_id: str, sample: dict[str, np.ndarray], f_rect_px: float, baseline_mm: float,
+                      image_size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """(error (H, W) in disparity px on the sample grid, NaN outside mask ∩ truth-valid; the truth-valid mask)."""
+    inv_true, ok = true_inv_depth_on_grid(session, pair_id, image_size)
+    err = f_rect_px * baseline_mm / 1000.0 * np.abs(sample["inv_depth"] - inv_true)
+    return np.where((sample["mask"] > 0) & ok, err, np.nan), ok
+
+
+def pair_errors_px(session: Session, pair_id: str, sample: dict[str, np.ndarray], f_rect_px: float, baseline_mm: float, image_size: tuple[int, int]) -> tuple[np.ndarray, float]:
+    """(errors inside the mask, fraction of the truth-valid pixels the mask keeps)."""
+    err, ok = pair_error_map_px(session, pair_id, sample, f_rect_px, baseline_mm, image_size)
+    kept = np.isfinite(err)
+    return err[kept], float(kept.sum() / max(ok.sum(), 1))
 
 
 def evaluate_shards_against_truth(session: Session, shard_paths: list) -> dict[str, Any]:
