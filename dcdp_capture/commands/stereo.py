@@ -23,15 +23,16 @@ def stereo() -> None:
 @click.option("--size", default="384x256", show_default=True, metavar="WxH", help="Training crop.")
 @click.option("--seed", default=0, show_default=True, type=int)
 @click.option("--device", default="cpu", show_default=True, help="torch device: cpu, cuda, cuda:1, ...")
-@click.option("--model", "variant", default="dcdp-stereo-s", show_default=True, help="Network variant.")
+@click.option("--model", "variant", default="dcdp-stereo-s2", show_default=True, help="Network variant (dcdp-stereo-s2: the shipped layout).")
 @click.option("--lr", default=4e-4, show_default=True, type=float, help="Peak learning rate (one-cycle).")
 @click.option("--max-disp", default=192, show_default=True, type=click.IntRange(8), help="Largest disparity trained on (px).")
-@click.option("--iters", default="6,3", show_default=True, metavar="N8,N4", help="Refinement steps at 1/8 and 1/4 while training.")
+@click.option("--iters", default="6,3,2", show_default=True, metavar="N8,N4[,N2]",
+              help="Refinement steps at 1/8, 1/4 and (variants with a 1/2 level) 1/2 while training.")
 @click.option("--ckpt-every", default=250, show_default=True, type=click.IntRange(1), help="Checkpoint interval (steps).")
 @click.option("--threads", default=None, type=click.IntRange(1), help="CPU threads for torch (default: torch's choice).")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last checkpoint.")
 @click.option("--init", "init", default=None, metavar="CKPT|shipped",
-              help="Fine-tune: start from these weights (same variant) with a fresh optimizer and schedule.")
+              help="Fine-tune: start from these weights (same variant, or -s weights for -s2) with a fresh optimizer and schedule.")
 @json_option
 def train(data, out, steps, batch, size, seed, device, variant, lr, max_disp, iters, ckpt_every, threads, resume, init, as_json):
     """Train (or --resume) a stereo network; checkpoints, log.csv and loss.png go to --out."""
@@ -48,9 +49,11 @@ def train(data, out, steps, batch, size, seed, device, variant, lr, max_disp, it
     if w % 8 or h % 8:
         raise click.BadParameter(f"--size {size}: both sides must be multiples of 8.")
     try:
-        i8, i4 = (int(v) for v in iters.split(","))
+        counts = tuple(int(v) for v in iters.split(","))
     except ValueError:
-        raise click.BadParameter(f"--iters {iters}: write two counts, e.g. 6,3.") from None
+        counts = ()
+    if len(counts) not in (2, 3) or min(counts) < 0:
+        raise click.BadParameter(f"--iters {iters}: write two or three counts, e.g. 6,3,2.")
     if init == "shipped":
         from ..stereo.backends import shipped_weights
 
@@ -58,7 +61,7 @@ def train(data, out, steps, batch, size, seed, device, variant, lr, max_disp, it
         if init is None:
             raise click.ClickException("--init shipped: no stereo weights are bundled with this installation.")
     args = TrainArgs(data=data, out=str(out), steps=steps, batch=batch, size=(w, h), seed=seed, device=device,
-                     variant=variant, lr=lr, max_disp=max_disp, iters=(i8, i4), ckpt_every=ckpt_every,
+                     variant=variant, lr=lr, max_disp=max_disp, iters=counts, ckpt_every=ckpt_every,
                      init=str(init) if init else None)
     summary = run_train(args, progress=progress, resume=resume)
     if as_json:

@@ -15,7 +15,7 @@ import numpy as np
 from ..devices import torch_device
 from ..errors import DcdpError
 
-SHIPPED_NAME = "stereo_dcdp-stereo-s.pt"  # under dcdp_capture/weights/ (docs/stereo.md: how it was made)
+SHIPPED_NAME = "stereo_dcdp-stereo-s2.pt"  # under dcdp_capture/weights/ (docs/stereo.md: how it was made)
 
 
 def shipped_weights() -> Path | None:

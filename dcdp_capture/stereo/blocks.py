@@ -33,7 +33,7 @@ class ResBlock(nn.Module):
 
 
 class Trunk(nn.Module):
-    """Shared backbone: image (B, 3, H, W) -> features at 1/4 (B, c4, H/4, W/4) and 1/8.
+    """Shared backbone: image (B, 3, H, W) -> features at 1/2 (the stem), 1/4 (B, c4, H/4, W/4), 1/8.
 
     One trunk serves both views and the context branch (RAFT-Stereo's shared-backbone
     variant), which roughly halves the encoder cost on a CPU.
@@ -46,9 +46,10 @@ class Trunk(nn.Module):
         self.layer4 = nn.Sequential(ResBlock(c2, c4, stride=2), ResBlock(c4, c4))
         self.layer8 = nn.Sequential(ResBlock(c4, c8, stride=2), ResBlock(c8, c8))
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        x4 = self.layer4(self.stem(x))
-        return x4, self.layer8(x4)
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        x2 = self.stem(x)
+        x4 = self.layer4(x2)
+        return x2, x4, self.layer8(x4)
 
 
 class ConvGRU(nn.Module):

@@ -16,7 +16,7 @@ import torch
 
 from ..errors import DcdpError
 from ..fsutil import atomic_path
-from .model import DEFAULT_VARIANT, DcdpStereo, config_from_dict, config_to_dict, get_config
+from .model import DEFAULT_VARIANT, HALF_LEVEL_MODULES, DcdpStereo, config_from_dict, config_to_dict, get_config
 
 FORMAT = "dcdp-stereo"
 FORMAT_VERSION = 1
@@ -81,3 +81,17 @@ def model_from_record(obj: dict, source: str = "checkpoint", variant: str | None
 def load_model(path: str | os.PathLike, variant: str | None = None) -> DcdpStereo:
     """The network stored at ``path`` (any kind above), in eval mode on the CPU."""
     return model_from_record(read_checkpoint(path), source=f"stereo model {path}", variant=variant)
+
+
+def init_from(model: DcdpStereo, path: str | os.PathLike) -> None:
+    """Fine-tuning: copy the weights at ``path`` into ``model`` (in place).
+
+    The checkpoint must be of the same layout, or of the same layout without the 1/2 level
+    (a -s network into -s2): the 1/2 level then keeps its no-op initialisation.
+    """
+    start = load_model(path, variant=model.cfg.name).state_dict()
+    own = model.state_dict()
+    new = {k for k in own if k.split(".")[0] in HALF_LEVEL_MODULES and k not in start}
+    if set(start) != set(own) - new or any(start[k].shape != own[k].shape for k in start):
+        raise DcdpError(f"--init {path} does not fit the '{model.cfg.name}' network (another variant's layout).")
+    model.load_state_dict({**own, **start})

@@ -39,11 +39,11 @@ def _pad(x: torch.Tensor) -> tuple[torch.Tensor, int, int]:
 
 
 @torch.no_grad()
-def _run(model: DcdpStereo, left: torch.Tensor, right: torch.Tensor, max_disp: int, iters: tuple[int, int] | None):
+def _run(model: DcdpStereo, left: torch.Tensor, right: torch.Tensor, max_disp: int, iters: tuple[int, ...] | None):
     lp, h, w = _pad(left)
     rp, _, _ = _pad(right)
-    i8, i4 = iters if iters is not None else (None, None)
-    out = model(lp, rp, iters8=i8, iters4=i4, max_disp=max_disp, all_iters=False)[-1]
+    i8, i4, i2 = (tuple(iters) + (None,) * 3)[:3] if iters is not None else (None, None, None)
+    out = model(lp, rp, iters8=i8, iters4=i4, max_disp=max_disp, all_iters=False, iters2=i2)[-1]
     return out[0, 0, :h, :w]
 
 
@@ -78,7 +78,7 @@ def predict_tensor(
     *,
     strip_pixels: float = 4e6,
     overlap: int = 64,
-    iters: tuple[int, int] | None = None,
+    iters: tuple[int, ...] | None = None,
 ) -> torch.Tensor:
     """(1, 3, H, W) pair on the model's device -> (H, W) disparity (same device), in strips if large."""
     _, _, h, w = left.shape
@@ -118,7 +118,7 @@ def predict(
     device: str | torch.device = "cpu",
     confidence: bool = True,
     strip_pixels: float = 4e6,
-    iters: tuple[int, int] | None = None,
+    iters: tuple[int, ...] | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Disparity of a rectified pair with the network.
 

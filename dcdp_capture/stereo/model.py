@@ -6,6 +6,8 @@
       -> 1/8: bounded 1D cost-volume pyramid, `iters8` ConvGRU updates from d = 0
       -> x2 bilinear, 1/4: local 2D window (±rx, ±ry), `iters4` ConvGRU updates
       -> convex upsampling x4 -> disparity (B, 1, H, W) in full-resolution pixels
+      -> variants with a 1/2 level (``iters2 > 0``): the x4 result pooled to 1/2, a local 2D
+         window on 1/2-resolution features, `iters2` ConvGRU updates, convex upsampling x2
 
 Sources (ideas, no code copied): Lipson et al., RAFT-Stereo (3DV 2021) for the shared
 backbone, the 1D correlation pyramid, the context-gated ConvGRU, the sequence loss and convex
@@ -22,7 +24,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from .blocks import ContextHead, MaskHead, Trunk, UpdateBlock, convex_upsample
+from .blocks import ContextHead, MaskHead, ResBlock, Trunk, UpdateBlock, convex_upsample
 from .corr import CostVolume1D, local_corr_2d
 
 STRIDE = 8  # inputs are padded to a multiple of this
@@ -46,6 +48,13 @@ class StereoConfig:
     local_ry: int = 1  # ±1 row at 1/4 = ±4 full-res px of vertical search
     iters8: int = 8  # inference iteration counts (training uses fewer, see train.py)
     iters4: int = 4
+    # the 1/2 level: none when iters2 == 0 (the default, so older checkpoints load unchanged)
+    iters2: int = 0
+    feat2: int = 16
+    hidden2: int = 16
+    motion2: int = 16
+    local2_rx: int = 2
+    local2_ry: int = 2  # ±2 rows at 1/2 = ±4 full-res px, as at 1/4
     max_disp: int = 256  # default cost-volume range, full-resolution px
 
 
@@ -60,7 +69,12 @@ VARIANTS: dict[str, StereoConfig] = {
         "dcdp-stereo-m", dims=(32, 64, 96), feat8=96, feat4=48, hidden8=96, hidden4=64, motion8=96, motion4=64
     ),
 }
-DEFAULT_VARIANT = "dcdp-stereo-s"
+# -s with a 1/2 level: the finest estimate of -s is at 1/4, too coarse for thin structures
+VARIANTS["dcdp-stereo-s2"] = replace(VARIANTS["dcdp-stereo-s"], name="dcdp-stereo-s2", iters2=3)
+VARIANTS["dcdp-stereo-xs2"] = replace(VARIANTS["dcdp-stereo-xs"], name="dcdp-stereo-xs2", iters2=2, feat2=8, hidden2=8,
+                                      motion2=12, local2_rx=1, local2_ry=1)
+DEFAULT_VARIANT = "dcdp-stereo-s2"  # the shipped weights' layout
+HALF_LEVEL_MODULES = ("res2", "proj2", "ctx2", "update2", "mask2")  # absent when iters2 == 0
 
 
 class DcdpStereo(nn.Module):
@@ -78,6 +92,18 @@ class DcdpStereo(nn.Module):
         self.update8 = UpdateBlock(cfg.corr_levels * (2 * cfg.corr_radius + 1), cfg.hidden8, cfg.motion8)
         self.update4 = UpdateBlock((2 * cfg.local_rx + 1) * (2 * cfg.local_ry + 1), cfg.hidden4, cfg.motion4)
         self.mask4 = MaskHead(cfg.hidden4, 4)
+        if cfg.iters2 > 0:
+            c2 = cfg.dims[0]
+            self.res2 = ResBlock(c2, c2)  # the stem alone is one conv: give the 1/2 features some depth
+            self.proj2 = nn.Conv2d(c2, cfg.feat2, 1)
+            self.ctx2 = ContextHead(c2, cfg.hidden2)
+            self.update2 = UpdateBlock((2 * cfg.local2_rx + 1) * (2 * cfg.local2_ry + 1), cfg.hidden2, cfg.motion2)
+            self.mask2 = MaskHead(cfg.hidden2, 2)
+            # start as a no-op refinement (zero update, uniform upsampling weights), so a network
+            # fine-tuned from a -s checkpoint begins where that checkpoint ended
+            for head in (self.update2.head[-1], self.mask2.net[-1]):
+                nn.init.zeros_(head.weight)
+                nn.init.zeros_(head.bias)
 
     def forward(
         self,
@@ -87,6 +113,7 @@ class DcdpStereo(nn.Module):
         iters4: int | None = None,
         max_disp: int | None = None,
         all_iters: bool = True,
+        iters2: int | None = None,
     ) -> list[torch.Tensor]:
         """left, right (B, 3, H, W) in [0, 1] -> list of (B, 1, H, W) disparities, last = best.
 
@@ -96,11 +123,12 @@ class DcdpStereo(nn.Module):
         cfg = self.cfg
         iters8 = cfg.iters8 if iters8 is None else iters8
         iters4 = cfg.iters4 if iters4 is None else iters4
+        iters2 = cfg.iters2 if iters2 is None or cfg.iters2 == 0 else iters2
         max_disp = cfg.max_disp if max_disp is None else max_disp
         b, _, h, w = left.shape
         if h % STRIDE or w % STRIDE:
             raise ValueError(f"input size {w}x{h} is not a multiple of {STRIDE}; pad it (see stereo.infer)")
-        x4, x8 = self.trunk(torch.cat([left, right], dim=0) * 2 - 1)
+        x2, x4, x8 = self.trunk(torch.cat([left, right], dim=0) * 2 - 1)
         f8l, f8r = self.proj8(x8).split(b)
         f4l, f4r = self.proj4(x4).split(b)
         h8, c8 = self.ctx8(x8[:b])
@@ -124,7 +152,25 @@ class DcdpStereo(nn.Module):
                 preds.append(convex_upsample(d4, self.mask4(h4), 4))
         if not preds:  # iters4 == 0: the coarse estimate, bilinearly upsampled
             preds.append(8 * F.interpolate(d8, scale_factor=8, mode="bilinear", align_corners=False))
+        if iters2 > 0:
+            preds.extend(self._half_level(x2, preds.pop() if not all_iters else preds[-1], b, iters2, all_iters))
         return preds
+
+    def _half_level(self, x2: torch.Tensor, full: torch.Tensor, b: int, iters2: int, all_iters: bool) -> list[torch.Tensor]:
+        """Refine the full-resolution estimate ``full`` (B, 1, H, W) at 1/2; returns full-res estimates."""
+        cfg = self.cfg
+        x2 = self.res2(x2)
+        f2l, f2r = self.proj2(x2).split(b)
+        h2, c2 = self.ctx2(x2[:b])
+        d2 = 0.5 * F.avg_pool2d(full, 2)
+        out = []
+        for i in range(iters2):
+            d2 = d2.detach()
+            h2, delta = self.update2(h2, c2, local_corr_2d(f2l, f2r, d2, cfg.local2_rx, cfg.local2_ry), d2)
+            d2 = d2 + delta
+            if all_iters or i == iters2 - 1:
+                out.append(convex_upsample(d2, self.mask2(h2), 2))
+        return out
 
 
 def get_config(name: str, **overrides) -> StereoConfig:

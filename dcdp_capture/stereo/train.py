@@ -25,7 +25,7 @@ from ..devices import torch_device
 from ..errors import DcdpError
 from ..fsutil import atomic_write_json, atomic_write_text, provenance
 from .augment import AugmentConfig
-from .checkpoint import read_checkpoint, save_checkpoint
+from .checkpoint import init_from, read_checkpoint, save_checkpoint
 from .data import make_batch, open_source
 from .model import create_model
 
@@ -42,12 +42,12 @@ class TrainArgs:
     size: tuple[int, int] = (384, 256)  # crop (w, h)
     seed: int = 0
     device: str = "cpu"
-    variant: str = "dcdp-stereo-s"
+    variant: str = "dcdp-stereo-s2"
     lr: float = 4e-4
     weight_decay: float = 1e-5
     gamma: float = 0.9  # sequence-loss decay
     max_disp: int = 192  # labels beyond it are ignored; also the cost-volume range
-    iters: tuple[int, int] = (6, 3)  # refinement steps at 1/8 and 1/4 while training (inference: the config's)
+    iters: tuple[int, ...] = (6, 3, 2)  # refinement steps at 1/8, 1/4, 1/2 while training (inference: the config's)
     ckpt_every: int = 250
     log_every: int = 10
     init: str | None = None  # fine-tune: start from these weights (a checkpoint of the same variant), fresh optimizer
@@ -102,12 +102,7 @@ def train(args: TrainArgs, progress: Callable[[str], None] = print, resume: bool
     torch.manual_seed(args.seed)
     model = create_model(args.variant, max_disp=args.max_disp)
     if args.init and record is None:  # a resumed run has its own weights in last.pt
-        from .checkpoint import load_model
-
-        start = load_model(args.init, variant=args.variant)
-        if start.cfg.name != args.variant:
-            raise DcdpError(f"--init {args.init} holds a '{start.cfg.name}' network, not '{args.variant}'.")
-        model.load_state_dict(start.state_dict())
+        init_from(model, args.init)
         progress(f"starting from the weights in {args.init}")
     model = model.to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
@@ -140,7 +135,8 @@ def train(args: TrainArgs, progress: Callable[[str], None] = print, resume: bool
                 group["lr"] = lr
             b = {k: v.to(device) for k, v in make_batch(sources, args.seed, step, args.batch, aug).items()}
             valid = b["valid"] & (b["disp"] < args.max_disp)
-            preds = model(b["left"], b["right"], iters8=args.iters[0], iters4=args.iters[1], max_disp=args.max_disp)
+            preds = model(b["left"], b["right"], iters8=args.iters[0], iters4=args.iters[1], max_disp=args.max_disp,
+                          iters2=args.iters[2] if len(args.iters) > 2 else None)
             loss = sequence_loss(preds, b["disp"], valid, args.gamma)
             opt.zero_grad(set_to_none=True)
             loss.backward()

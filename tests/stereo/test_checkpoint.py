@@ -53,3 +53,22 @@ def test_bad_files_fail_clearly(tmp_path):
     torch.save({"format": "something-else", "x": 1}, tmp_path / "other.pt")
     with pytest.raises(DcdpError, match="not a dcdp stereo checkpoint"):
         load_model(tmp_path / "other.pt")
+
+
+def test_checkpoints_from_before_the_half_level_load_without_it(tmp_path):
+    model = create_model("dcdp-stereo-xs")
+    save_checkpoint(tmp_path / "old.pt", model)
+    record = torch.load(tmp_path / "old.pt", weights_only=True)
+    for key in ("iters2", "feat2", "hidden2", "motion2", "local2_rx", "local2_ry"):
+        del record["config"][key]  # what a file written before the 1/2 level holds
+    torch.save(record, tmp_path / "old.pt")
+    loaded = load_model(tmp_path / "old.pt")
+    assert loaded.cfg.iters2 == 0 and not hasattr(loaded, "update2")
+
+
+def test_init_from_refuses_another_layout(tmp_path):
+    from dcdp_capture.stereo.checkpoint import init_from
+
+    save_checkpoint(tmp_path / "s2.pt", create_model("dcdp-stereo-xs2"))
+    with pytest.raises(DcdpError, match="does not fit the 'dcdp-stereo-xs' network"):
+        init_from(create_model("dcdp-stereo-xs"), tmp_path / "s2.pt")  # the 1/2 level would be dropped

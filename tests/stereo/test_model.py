@@ -67,3 +67,38 @@ def test_convex_upsampling_of_a_constant():
     up = convex_upsample(d, torch.randn(1, 9 * 16, 3, 5), 4)
     assert up.shape == (1, 1, 12, 20)
     assert torch.allclose(up, torch.full_like(up, 10.0))  # in full-resolution pixels
+
+
+def test_half_level_variant_adds_its_estimates_and_can_be_skipped():
+    torch.manual_seed(3)
+    model = create_model("dcdp-stereo-xs2")
+    left, right = torch.rand(1, 3, 48, 64), torch.rand(1, 3, 48, 64)
+    preds = model(left, right, iters8=2, iters4=2, iters2=3)
+    assert len(preds) == 7 and all(p.shape == (1, 1, 48, 64) for p in preds)
+    model.eval()
+    with torch.no_grad():
+        assert len(model(left, right, all_iters=False)) == 1
+        without = model(left, right, all_iters=False, iters2=0)[-1]
+        quarter = model(left, right, all_iters=True, iters2=0)[-1]
+    torch.testing.assert_close(without, quarter)  # iters2=0: the x4 estimate itself
+    assert create_model("dcdp-stereo-xs")(left, right, iters2=5) is not None  # ignored without the level
+
+
+def test_half_level_starts_as_a_no_op_on_the_quarter_estimate(tmp_path):
+    import torch.nn.functional as F
+
+    from dcdp_capture.stereo.checkpoint import init_from, save_checkpoint
+
+    torch.manual_seed(4)
+    base = create_model("dcdp-stereo-xs").eval()
+    left, right = torch.rand(1, 3, 48, 64), torch.rand(1, 3, 48, 64)
+    with torch.no_grad():
+        quarter = base(left, right, all_iters=False)[-1]
+    save_checkpoint(tmp_path / "xs.pt", base)
+    fine = create_model("dcdp-stereo-xs2")
+    init_from(fine, tmp_path / "xs.pt")
+    with torch.no_grad():
+        out = fine.eval()(left, right, all_iters=False)[-1]
+    # zero update, uniform upsampling weights: the x4 estimate pooled to 1/2 and spread back
+    expected = convex_upsample(0.5 * F.avg_pool2d(quarter, 2), torch.zeros(1, 36, 24, 32), 2)
+    torch.testing.assert_close(out, expected, atol=1e-5, rtol=0)

@@ -43,7 +43,7 @@ def test_backend_factory():
     left, right = _textured_pair(5)
     disp, conf = get_backend("sgbm").disparity(left, right, 32)
     assert disp.shape == left.shape[:2]
-    assert get_backend("shipped").model.cfg.name == "dcdp-stereo-s"  # the bundled weights
+    assert get_backend("shipped").model.cfg.name == "dcdp-stereo-s2"  # the bundled weights
     with pytest.raises(DcdpError, match="differ in size"):
         get_backend("sgbm").disparity(left, right[:, :-1], 32)
 

@@ -89,3 +89,15 @@ def test_fine_tuning_starts_from_the_given_weights(tmp_path):
     save_checkpoint(tmp_path / "s.pt", create_model("dcdp-stereo-s"))
     with pytest.raises(DcdpError, match="does not fit|not 'dcdp-stereo-xs'"):
         train(_args(tmp_path / "bad", 1, init=str(tmp_path / "s.pt")), progress=lambda m: None)
+
+
+def test_a_half_level_network_fine_tunes_from_quarter_level_weights(tmp_path):
+    from dcdp_capture.stereo.checkpoint import save_checkpoint
+    from dcdp_capture.stereo.model import create_model
+
+    torch.manual_seed(12)
+    save_checkpoint(tmp_path / "xs.pt", create_model("dcdp-stereo-xs", max_disp=48))
+    summary = train(_args(tmp_path / "ft2", 2, variant="dcdp-stereo-xs2", init=str(tmp_path / "xs.pt"), iters=(2, 2, 1)),
+                    progress=lambda m: None)
+    tuned = load_model(tmp_path / "ft2" / "model.pt")
+    assert summary["steps"] == 2 and tuned.cfg.name == "dcdp-stereo-xs2" and hasattr(tuned, "update2")
