@@ -12,14 +12,15 @@
    as the backend isolates the back-projection itself; plus the sign-vs-exact geometric figure,
    errors in the outer zone (strongest distortion) and near true depth edges. ``--phone-pairs``:
    the same exact-disparity comparison at 4000x3000 with the true calibration.
-2. Build time of a 20-pair 640x480 session (SGBM), with 1 and 2 workers (``--force`` rebuilds).
+2. Build time of a 20-pair 640x480 session (SGBM and the shipped network by default), with 1 and
+   2 workers (``--force`` rebuilds).
 3. A torch DataLoader with 2 workers reading random 256x192 crops (``ShardDataset``) from the
    accuracy session's shards: samples / s.
 
 Renders are cached under --cache (outside the repository; default /tmp/dcdp_bench_build_gt).
 
     .venv/bin/python tools/bench_build_gt.py [--size 1280x960] [--pairs 6] [--views 16] [--phone-pairs 1]
-        [--model shipped,sgbm|CKPT,...] [--json OUT.json]
+        [--model shipped,sgbm|CKPT,...] [--speed-model sgbm,shipped] [--speed-only] [--json OUT.json]
 """
 
 from __future__ import annotations
@@ -228,14 +229,16 @@ def bench_phone_backprojection(cache: Path, pairs: int, seed: int, k1: float) ->
     return out
 
 
-def bench_build_time(cache: Path, seed: int) -> dict:
+def bench_build_time(cache: Path, seed: int, models: list[str]) -> dict:
     s = sim_session(cache, f"speed_640x480_p20_v14_s{seed}", (640, 480), 20, 14, seed, 0.05)
     times = {}
-    for workers in (1, 2):
-        t0 = time.perf_counter()
-        build_session(s, model="sgbm", workers=workers, force=True)
-        times[f"workers_{workers}_s"] = round(time.perf_counter() - t0, 1)
-        say(f"bench: 20-pair 640x480 build, {workers} worker(s): {times[f'workers_{workers}_s']} s")
+    for model in models:
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            build_session(s, model=model, workers=workers, force=True)
+            key = f"workers_{workers}_s" if model == "sgbm" else f"{model_label(model)}_workers_{workers}_s"
+            times[key] = round(time.perf_counter() - t0, 1)
+            say(f"bench: 20-pair 640x480 build, {model}, {workers} worker(s): {times[key]} s")
     return times
 
 
@@ -280,6 +283,8 @@ def main() -> int:
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "dcdp_bench_build_gt")
     ap.add_argument("--model", default="shipped,sgbm",
                     help="stereo backends for the accuracy part, comma-separated: shipped, sgbm or a checkpoint path")
+    ap.add_argument("--speed-model", default="sgbm,shipped", help="stereo backends for the build-time part, comma-separated")
+    ap.add_argument("--speed-only", action="store_true", help="the build-time part alone")
     ap.add_argument("--json", type=Path, help="also write the results here")
     args = ap.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -287,14 +292,15 @@ def main() -> int:
     size = tuple(int(v) for v in args.size.lower().split("x"))
     results = {"machine": f"{platform.node()} ({os.cpu_count()} CPUs)", "when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                "command": "python tools/bench_build_gt.py " + " ".join(sys.argv[1:])}
-    results["accuracy"], exact_session = bench_accuracy(args.cache, size, args.pairs, args.views, args.seed, args.k1,
-                                                               args.model.split(","))
-    results["loader"] = bench_loader(exact_session, args.loader_samples)
-    say(f"bench: DataLoader {results['loader']}")
-    if args.phone_pairs:
-        results["phone_12mp_exact_disparity"] = bench_phone_backprojection(args.cache, args.phone_pairs, args.seed, args.k1)
+    if not args.speed_only:
+        results["accuracy"], exact_session = bench_accuracy(args.cache, size, args.pairs, args.views, args.seed, args.k1,
+                                                                   args.model.split(","))
+        results["loader"] = bench_loader(exact_session, args.loader_samples)
+        say(f"bench: DataLoader {results['loader']}")
+        if args.phone_pairs:
+            results["phone_12mp_exact_disparity"] = bench_phone_backprojection(args.cache, args.phone_pairs, args.seed, args.k1)
     if not args.skip_speed:
-        results["build_time_640x480_20_pairs"] = bench_build_time(args.cache, args.seed)
+        results["build_time_640x480_20_pairs"] = bench_build_time(args.cache, args.seed, args.speed_model.split(","))
     emit_json(results, args.json)
     return 0
 
