@@ -144,12 +144,7 @@ class DcdpStereo(nn.Module):
             if all_iters:
                 preds.append(8 * F.interpolate(d8, scale_factor=8, mode="bilinear", align_corners=False))
         d4 = 2 * F.interpolate(d8, scale_factor=2, mode="bilinear", align_corners=False)
-        for i in range(iters4):
-            d4 = d4.detach()
-            h4, delta = self.update4(h4, c4, local_corr_2d(f4l, f4r, d4, cfg.local_rx, cfg.local_ry), d4)
-            d4 = d4 + delta
-            if all_iters or i == iters4 - 1:
-                preds.append(convex_upsample(d4, self.mask4(h4), 4))
+        preds += _local_level(self.update4, self.mask4, 4, h4, c4, f4l, f4r, d4, iters4, cfg.local_rx, cfg.local_ry, all_iters)
         if not preds:  # iters4 == 0: the coarse estimate, bilinearly upsampled
             preds.append(8 * F.interpolate(d8, scale_factor=8, mode="bilinear", align_corners=False))
         if iters2 > 0:
@@ -163,14 +158,20 @@ class DcdpStereo(nn.Module):
         f2l, f2r = self.proj2(x2).split(b)
         h2, c2 = self.ctx2(x2[:b])
         d2 = 0.5 * F.avg_pool2d(full, 2)
-        out = []
-        for i in range(iters2):
-            d2 = d2.detach()
-            h2, delta = self.update2(h2, c2, local_corr_2d(f2l, f2r, d2, cfg.local2_rx, cfg.local2_ry), d2)
-            d2 = d2 + delta
-            if all_iters or i == iters2 - 1:
-                out.append(convex_upsample(d2, self.mask2(h2), 2))
-        return out
+        return _local_level(self.update2, self.mask2, 2, h2, c2, f2l, f2r, d2, iters2, cfg.local2_rx, cfg.local2_ry, all_iters)
+
+
+def _local_level(update, mask, factor, hidden, ctx, fl, fr, d, iters, rx, ry, all_iters) -> list[torch.Tensor]:
+    """``iters`` ConvGRU updates of ``d`` (B, 1, h, w) at 1/factor on a local 2D correlation window;
+    returns the full-resolution estimates (every one with ``all_iters``, else the last)."""
+    out = []
+    for i in range(iters):
+        d = d.detach()  # as at 1/8: no gradient through the sampling positions
+        hidden, delta = update(hidden, ctx, local_corr_2d(fl, fr, d, rx, ry), d)
+        d = d + delta
+        if all_iters or i == iters - 1:
+            out.append(convex_upsample(d, mask(hidden), factor))
+    return out
 
 
 def get_config(name: str, **overrides) -> StereoConfig:
