@@ -81,7 +81,7 @@ def test_half_level_variant_adds_its_estimates_and_can_be_skipped():
         without = model(left, right, all_iters=False, iters2=0)[-1]
         quarter = model(left, right, all_iters=True, iters2=0)[-1]
     torch.testing.assert_close(without, quarter)  # iters2=0: the x4 estimate itself
-    assert create_model("dcdp-stereo-xs")(left, right, iters2=5) is not None  # ignored without the level
+    assert len(create_model("dcdp-stereo-xs")(left, right, iters8=2, iters4=2, iters2=5)) == 4  # ignored without the level
 
 
 def test_half_level_starts_as_a_no_op_on_the_quarter_estimate(tmp_path):
