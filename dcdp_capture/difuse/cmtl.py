@@ -141,7 +141,7 @@ def run_cmtl(data: list[Path], out_dir: Path, cfg, rgb_data: list[Path] | None =
     runs["rgb"] = train(rgb_data or data, out_dir / "rgb", dataclasses.replace(cfg, model="rgb", epochs=e_rgb, model_overrides={},
                                                                                init_dp=None, init_rgb=None), progress)
     say(f"CmTL stage 3/3: joint ({cfg.model})")
-    init = {f"init_{s}": str(out_dir / s / f"{stage_checkpoint}.pt") for s in ("dp", "rgb")}
+    init = {f"init_{s}": runs[s][f"{stage_checkpoint}_checkpoint"] for s in ("dp", "rgb")}
     runs["joint"] = train(data, out_dir / "joint", dataclasses.replace(cfg, epochs=e_joint, **init), progress)
     return {"stages": runs, "best_checkpoint": runs["joint"]["best_checkpoint"], "last": runs["joint"]["last"],
             "run": str(out_dir), "epochs_done": runs["joint"]["epochs_done"]}

@@ -214,7 +214,8 @@ def train(data: list[Path], out_dir: Path, cfg: TrainConfig, progress: Say | Non
         say(f"  epoch {epoch + 1}/{cfg.epochs}: train loss {row['train_loss']:.4f}, val loss {row['val_loss']:.4f}, "
             f"val 1-SRCC {row.get('val_one_minus_srcc', math.nan):.4f} ({row['seconds']:.1f} s)")
     return {"run": str(out_dir), "epochs_done": len(rows), "last": rows[-1] if rows else None,
-            "best_checkpoint": str(out_dir / "best.pt"), "train_samples": len(train_idx), "val_samples": len(val_idx)}
+            "best_checkpoint": str(out_dir / "best.pt"), "last_checkpoint": str(last),
+            "train_samples": len(train_idx), "val_samples": len(val_idx)}
 
 
 def _score(row: dict[str, Any]) -> float:

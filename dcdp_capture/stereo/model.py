@@ -123,7 +123,7 @@ class DcdpStereo(nn.Module):
         cfg = self.cfg
         iters8 = cfg.iters8 if iters8 is None else iters8
         iters4 = cfg.iters4 if iters4 is None else iters4
-        iters2 = cfg.iters2 if iters2 is None or cfg.iters2 == 0 else iters2
+        iters2 = 0 if cfg.iters2 == 0 else (cfg.iters2 if iters2 is None else iters2)  # no 1/2 level: ignored
         max_disp = cfg.max_disp if max_disp is None else max_disp
         b, _, h, w = left.shape
         if h % STRIDE or w % STRIDE:
@@ -148,7 +148,8 @@ class DcdpStereo(nn.Module):
         if not preds:  # iters4 == 0: the coarse estimate, bilinearly upsampled
             preds.append(8 * F.interpolate(d8, scale_factor=8, mode="bilinear", align_corners=False))
         if iters2 > 0:
-            preds.extend(self._half_level(x2, preds.pop() if not all_iters else preds[-1], b, iters2, all_iters))
+            quarter = preds[-1] if all_iters else preds.pop()  # without all_iters only the finest estimate is returned
+            preds += self._half_level(x2, quarter, b, iters2, all_iters)
         return preds
 
     def _half_level(self, x2: torch.Tensor, full: torch.Tensor, b: int, iters2: int, all_iters: bool) -> list[torch.Tensor]:

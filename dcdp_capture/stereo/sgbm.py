@@ -6,10 +6,10 @@ therefore padded on the left by the search range (constant black) and the result
 pixel of that band gets its disparity whenever its true match lies inside the right image; where
 it does not, the left-right check fails and the confidence says so.
 
-The raw SGBM map still has holes (occlusions, textureless areas); the WLS filter (Min et al. 2014, guided by the left image, with the right-view
-matcher for its left-right check) fills most of them edge-aware. What is left is filled
-from the background side of each row (occlusions belong to the farther surface), so the
-output is dense and finite. Confidence is the WLS filter's own left-right map, 0 at filled
+The raw SGBM map still has holes (occlusions, textureless areas); the WLS filter (Min et
+al. 2014, guided by the left image, with the right-view matcher for its left-right check)
+fills most of them edge-aware. What is left is filled from the background side of each row
+(occlusions belong to the farther surface), so the output is dense and finite. Confidence is the WLS filter's own left-right map, 0 at filled
 pixels.
 """
 
@@ -73,8 +73,7 @@ def sgbm_disparity(
     P2 = 96·w², 3-way SGBM, WLS lambda 8000 and sigma 1.5), not tuned on any benchmark.
     """
     num = int(np.ceil(max(16, max_disp) / 16.0) * 16)  # SGBM wants a multiple of 16
-    pad = lambda img: cv2.copyMakeBorder(_rgb8(img), 0, 0, num, 0, cv2.BORDER_CONSTANT, value=(0, 0, 0))  # noqa: E731
-    gl, gr = pad(left), pad(right)
+    gl, gr = (cv2.copyMakeBorder(_rgb8(img), 0, 0, num, 0, cv2.BORDER_CONSTANT, value=(0, 0, 0)) for img in (left, right))
     matcher = cv2.StereoSGBM_create(
         minDisparity=0,
         numDisparities=num,

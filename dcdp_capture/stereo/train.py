@@ -50,7 +50,7 @@ class TrainArgs:
     iters: tuple[int, ...] = (6, 3, 2)  # refinement steps at 1/8, 1/4, 1/2 while training (inference: the config's)
     ckpt_every: int = 250
     log_every: int = 10
-    init: str | None = None  # fine-tune: start from these weights (a checkpoint of the same variant), fresh optimizer
+    init: str | None = None  # fine-tune: start from these weights (same variant, or -s into -s2), fresh optimizer
 
 
 def lr_at(step: int, total: int, peak: float, warm_frac: float = 0.05) -> float:
