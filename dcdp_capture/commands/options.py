@@ -44,6 +44,17 @@ def parse_size(value: str | None) -> tuple[int, int] | None:
     return w, h
 
 
+def parse_fraction_range(value: str, name: str) -> tuple[float, float]:
+    """'LO,HI' with 0 < LO <= HI <= 1 -> (lo, hi)."""
+    try:
+        lo, hi = (float(v) for v in value.split(","))
+    except ValueError:
+        raise click.BadParameter(f"'{value}' is not a range; write it as LO,HI, e.g. 0.02,0.2.", param_hint=name) from None
+    if not 0 < lo <= hi <= 1:
+        raise click.BadParameter(f"'{value}' must satisfy 0 < LO <= HI <= 1.", param_hint=name)
+    return lo, hi
+
+
 def size_option(default: str | None, help: str):
     return click.option(
         "--size", default=default, metavar="WxH", callback=lambda c, p, v: parse_size(v), help=help, show_default=True

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .options import emit_json, json_option, parse_size, progress
+from .options import emit_json, json_option, parse_fraction_range, parse_size, progress
 
 
 @click.group()
@@ -75,12 +75,15 @@ def train(data, out, steps, batch, size, seed, device, variant, lr, max_disp, it
               help="Folder to fill with left/, right/, disp/ (the folder:PATH layout).")
 @click.option("--count", default=1000, show_default=True, type=click.IntRange(1), help="Number of pairs.")
 @click.option("--size", default="512x384", show_default=True, metavar="WxH")
-@click.option("--family", "families", default="planes,thin,weak,photo", show_default=True, help="Scene families, comma separated.")
+@click.option("--family", "families", default="planes,thin,weak,photo,clutter", show_default=True, help="Scene families, comma separated.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(0), help="First scene seed.")
 @click.option("--supersample", default=2, show_default=True, type=click.IntRange(1, 4))
-def synth(out, count, size, families, seed, supersample):
+@click.option("--near-disp", default="0.06,0.35", show_default=True, metavar="LO,HI",
+              help="Disparity of each scene's nearest depth, as a fraction of the width (uniform in LO..HI).")
+def synth(out, count, size, families, seed, supersample, near_disp):
     """Render procedural pairs with exact disparity once, to train from a folder (resumable)."""
     from ..stereo.synth_folder import write_synth_folder
 
-    written, skipped = write_synth_folder(out, count, parse_size(size), families.split(","), seed, supersample, progress)
+    written, skipped = write_synth_folder(out, count, parse_size(size), families.split(","), seed, supersample, progress,
+                                          near_disp_frac=parse_fraction_range(near_disp, "--near-disp"))
     click.echo(f"{out}: {written} pairs rendered, {skipped} already there")

@@ -7,8 +7,9 @@ the optical axis at each pixel centre, so the ground truth is exact: d = f·B/Z 
 x_left - d). Rendering the right view's depth too gives an exact occlusion mask.
 
 Families (``FAMILIES``): training uses ``planes`` (slanted textured polygons at random depths),
-``thin`` (plus rods and bars 1-6 px wide), ``weak`` (large weakly textured areas) and ``photo``
-(``planes`` and ``thin`` geometry textured mostly with crops of real photographs, sim.textures);
+``thin`` (plus rods and bars 1-6 px wide), ``weak`` (large weakly textured areas), ``photo``
+(``planes`` and ``thin`` geometry textured mostly with crops of real photographs, sim.textures)
+and ``clutter`` (photo textures on many small parts and short rods at many depths);
 ``boxes`` (a floor, a wall and cuboids) and ``fence`` (repetitive bars before a wall) are
 held out for the benchmark. Photometry differs between the views (gain, colour balance,
 noise, blur) through sim.photometry, as two phones differ.
@@ -26,7 +27,7 @@ from ..sim.photometry import Photometry, auto_exposure, to_uint8
 from ..sim.render import Scene, render
 from ..sim.scenes import plane
 
-TRAIN_FAMILIES = ("planes", "thin", "weak", "photo")
+TRAIN_FAMILIES = ("planes", "thin", "weak", "photo", "clutter")
 HELDOUT_FAMILIES = ("boxes", "fence")
 FAMILIES = TRAIN_FAMILIES + HELDOUT_FAMILIES
 
@@ -87,16 +88,20 @@ def _ray_point(rng, z, f, size) -> np.ndarray:
     return np.array([(x - (w - 1) / 2) * z / f, (y - (h - 1) / 2) * z / f, z])
 
 
-def scene_description(seed: int, family: str, size: tuple[int, int], f: float) -> tuple[dict, float]:
+NEAR_DISP_FRAC = (0.06, 0.35)  # disparity of the nearest depth, as a fraction of the width (uniform)
+
+
+def scene_description(seed: int, family: str, size: tuple[int, int], f: float,
+                      near_disp_frac: tuple[float, float] = NEAR_DISP_FRAC) -> tuple[dict, float]:
     """(scene description for sim.render.Scene.from_desc, baseline in metres)."""
     rng = np.random.default_rng(seed)
     w, h = size
     z_near = rng.uniform(0.3, 1.0)
     z_far = z_near * rng.uniform(3.0, 12.0)
-    d_max = rng.uniform(0.06, 0.35) * w  # disparity of the nearest depth, px at this size
+    d_max = rng.uniform(*near_disp_frac) * w  # disparity of the nearest depth, px at this size
     baseline = d_max * z_near / f
     weak = family == "weak"
-    photo = family == "photo"
+    photo = family in ("photo", "clutter")
     surfaces: list[dict] = []
     half = 1.2 * z_far * max(w, h) / f  # the background covers the whole view
     u, v = _axes(rng, 35)
@@ -104,10 +109,10 @@ def scene_description(seed: int, family: str, size: tuple[int, int], f: float) -
                            _photo_texture(rng, z_far, f) if photo else
                            _texture(rng, z_far, f, rng.uniform(0.3, 0.8) if weak else rng.uniform(0, 0.3))))
 
-    def add_planes(n: int, max_tilt: float = 65.0) -> None:
+    def add_planes(n: int, max_tilt: float = 65.0, radius_frac: tuple[float, float] = (0.05, 0.35)) -> None:
         for _ in range(n):
             z = float(np.exp(rng.uniform(np.log(z_near), np.log(z_far * 0.9))))
-            r = rng.uniform(0.05, 0.35) * w * z / f
+            r = rng.uniform(*radius_frac) * w * z / f
             uu, vv = _axes(rng, max_tilt)
             tex = _photo_texture(rng, z, f) if photo else _texture(
                 rng, z, f, rng.uniform(0.3, 0.9) if weak else rng.uniform(0, 0.2),
@@ -115,12 +120,16 @@ def scene_description(seed: int, family: str, size: tuple[int, int], f: float) -
             surfaces.append(plane(len(surfaces), _ray_point(rng, z, f, size), uu, vv,
                                    _polygon(rng, r, r * rng.uniform(0.3, 1.0)), tex))
 
-    if family in ("planes", "weak", "thin", "photo"):
-        add_planes(int(rng.integers(3, 10)))
-    if family == "thin" or (photo and rng.uniform() < 0.5):
-        for _ in range(int(rng.integers(4, 14))):
+    def add_rods(n: int, short: bool = False) -> None:
+        """Rods and flat bars 1-6 px wide; across the view, or (short) 4-30 % of the width long."""
+        for _ in range(n):
             z = float(np.exp(rng.uniform(np.log(z_near), np.log(z_far * 0.9))))
-            p0, p1 = _ray_point(rng, z, f, size), _ray_point(rng, z * rng.uniform(0.8, 1.25), f, size)
+            p0 = _ray_point(rng, z, f, size)
+            if short:
+                ang = rng.uniform(0, 2 * np.pi)
+                p1 = p0 + rng.uniform(0.04, 0.3) * w * z / f * np.array([np.cos(ang), np.sin(ang), rng.uniform(-0.5, 0.5)])
+            else:
+                p1 = _ray_point(rng, z * rng.uniform(0.8, 1.25), f, size)
             tex = _photo_texture(rng, z, f) if photo else _texture(rng, z, f)
             if rng.uniform() < 0.6:
                 surfaces.append({"type": "rod", "id": len(surfaces), "p0": p0.tolist(), "p1": p1.tolist(),
@@ -134,6 +143,15 @@ def scene_description(seed: int, family: str, size: tuple[int, int], f: float) -
                 wd = float(rng.uniform(1.0, 6.0) * z / f) / 2
                 poly = [[-length / 2, -wd], [length / 2, -wd], [length / 2, wd], [-length / 2, wd]]
                 surfaces.append(plane(len(surfaces), (p0 + p1) / 2, uu, vv, poly, tex))
+
+    if family in ("planes", "weak", "thin", "photo"):
+        add_planes(int(rng.integers(3, 10)))
+    if family == "thin" or (family == "photo" and rng.uniform() < 0.5):
+        add_rods(int(rng.integers(4, 14)))
+    if family == "clutter":  # many small parts at many depths, as in a workshop or a shelf (real scenes)
+        add_planes(int(rng.integers(2, 6)))
+        add_planes(int(rng.integers(40, 91)), radius_frac=(0.015, 0.08))
+        add_rods(int(rng.integers(15, 41)), short=True)
     if family == "boxes":
         floor_y = z_near * rng.uniform(0.3, 0.8)  # the floor lies below the camera (image y grows downwards)
         big = 4 * z_far
@@ -168,15 +186,20 @@ def scene_description(seed: int, family: str, size: tuple[int, int], f: float) -
 
 
 def render_pair(seed: int, family: str = "planes", size: tuple[int, int] = (512, 384), supersample: int = 2,
-                texel_size: int = 256) -> SynthPair:
-    """Render scene ``seed`` of ``family`` as a rectified pair of ``size`` (w, h) with exact disparity."""
+                texel_size: int = 256, near_disp_frac: tuple[float, float] = NEAR_DISP_FRAC) -> SynthPair:
+    """Render scene ``seed`` of ``family`` as a rectified pair of ``size`` (w, h) with exact disparity.
+
+    ``near_disp_frac``: the range of the nearest depth's disparity, as a fraction of the width; the
+    farthest is 3-12x further. The default makes scenes that fill the search range; a phone rig's
+    pairs sit lower (2.5 cm baseline: ~5 % of the width at 0.3 m), and so does the real test pair.
+    """
     if family not in FAMILIES:
         raise ValueError(f"unknown synthetic family {family!r} (known: {', '.join(FAMILIES)})")
     rng = np.random.default_rng([seed, 7])
     w, h = size
     f = w / (2 * np.tan(np.deg2rad(rng.uniform(50, 80)) / 2))
     K = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1.0]])
-    desc, baseline = scene_description(seed, family, size, f)
+    desc, baseline = scene_description(seed, family, size, f, near_disp_frac)
     scene = Scene.from_desc(desc, texel_size=texel_size)
     left_cam = Camera(K)
     right_cam = Camera(K, t=np.array([-baseline, 0.0, 0.0]))  # centre at (B, 0, 0)
@@ -200,7 +223,8 @@ def render_pair(seed: int, family: str = "planes", size: tuple[int, int] = (512,
     blur = float(rng.uniform(0.3, 1.0))
     left = to_uint8(rl.radiance, exposure, K, photo_l, blur_px=blur, noise=True, rng=rng)
     right = to_uint8(rr.radiance, exposure, K, photo_r, blur_px=blur * rng.uniform(0.8, 1.25), noise=True, rng=rng)
-    meta = {"seed": seed, "family": family, "f_px": float(f), "baseline_m": baseline, "size": [w, h]}
+    meta = {"seed": seed, "family": family, "f_px": float(f), "baseline_m": baseline, "size": [w, h],
+            "near_disp_frac": list(near_disp_frac)}
     return SynthPair(left, right, disp, valid, nonocc, meta)
 
 

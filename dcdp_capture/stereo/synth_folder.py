@@ -13,11 +13,12 @@ from typing import Callable
 from ..errors import DcdpError
 from ..fsutil import atomic_write_json, provenance
 from ..imageio import write_image
-from .synth import FAMILIES, render_pair
+from .synth import FAMILIES, NEAR_DISP_FRAC, render_pair
 
 
 def write_synth_folder(out: Path, count: int, size: tuple[int, int], families: list[str], seed: int,
-                       supersample: int = 2, progress: Callable[[str], None] = print) -> tuple[int, int]:
+                       supersample: int = 2, progress: Callable[[str], None] = print,
+                       near_disp_frac: tuple[float, float] = NEAR_DISP_FRAC) -> tuple[int, int]:
     """Returns (written, skipped). Pair k uses scene seed ``seed + k`` and family ``families[k % n]``."""
     bad = [f for f in families if f not in FAMILIES]
     if bad:
@@ -31,7 +32,7 @@ def write_synth_folder(out: Path, count: int, size: tuple[int, int], families: l
             skipped += 1
             continue
         fam = families[k % len(families)]
-        pair = render_pair(seed + k, fam, size, supersample)
+        pair = render_pair(seed + k, fam, size, supersample, near_disp_frac=near_disp_frac)
         write_image(files[0], pair.left)
         write_image(files[1], pair.right)
         write_image(files[2], pair.disp)

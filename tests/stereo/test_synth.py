@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dcdp_capture.sim.camera import Camera
-from dcdp_capture.stereo.synth import FAMILIES, render_pair, scene_description
+from dcdp_capture.stereo.synth import FAMILIES, NEAR_DISP_FRAC, render_pair, scene_description
 from dcdp_capture.sim.render import Scene, render
 
 
@@ -43,3 +43,21 @@ def test_render_is_deterministic():
     a = render_pair(9, "planes", (48, 32), supersample=1, texel_size=64)
     b = render_pair(9, "planes", (48, 32), supersample=1, texel_size=64)
     assert np.array_equal(a.left, b.left) and np.array_equal(a.disp, b.disp)
+
+
+def test_near_disp_frac_sets_the_nearest_disparity_and_defaults_unchanged():
+    w = 96
+    a = render_pair(4, "photo", (w, 64), supersample=1, texel_size=64)
+    b = render_pair(4, "photo", (w, 64), supersample=1, texel_size=64, near_disp_frac=NEAR_DISP_FRAC)
+    assert np.array_equal(a.left, b.left)  # the default is the range the shipped data was rendered with
+    small = render_pair(4, "photo", (w, 64), supersample=1, texel_size=64, near_disp_frac=(0.02, 0.03))
+    large = render_pair(4, "photo", (w, 64), supersample=1, texel_size=64, near_disp_frac=(0.3, 0.35))
+    assert small.disp.max() <= 0.03 * w + 1e-3 and large.disp.max() > 3 * small.disp.max()
+    assert small.meta["near_disp_frac"] == [0.02, 0.03]
+
+
+def test_clutter_has_many_small_parts_at_many_depths():
+    desc, _ = scene_description(11, "clutter", (480, 320), 400.0)
+    assert len(desc["surfaces"]) >= 1 + 2 + 40 + 15
+    p = render_pair(11, "clutter", (160, 120), supersample=1, texel_size=64)
+    assert len(np.unique(np.round(p.disp[p.valid]))) > 10  # not a few big planes
