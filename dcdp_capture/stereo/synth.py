@@ -191,7 +191,7 @@ def render_pair(seed: int, family: str = "planes", size: tuple[int, int] = (512,
 
     ``near_disp_frac``: the range of the nearest depth's disparity, as a fraction of the width; the
     farthest is 3-12x further. The default makes scenes that fill the search range; a phone rig's
-    pairs sit lower (2.5 cm baseline: ~5 % of the width at 0.3 m), and so does the real test pair.
+    pairs sit lower (2.5 cm baseline: ~6 % of the width at 0.3 m), and so does the real test pair.
     """
     if family not in FAMILIES:
         raise ValueError(f"unknown synthetic family {family!r} (known: {', '.join(FAMILIES)})")
