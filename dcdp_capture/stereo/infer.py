@@ -12,7 +12,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .model import STRIDE, DcdpStereo
+from .model import STRIDE, DcdpStereo, level_iters
 
 LR_SIGMA_PX = 1.0  # confidence = exp(-|left-right disagreement| / LR_SIGMA_PX), px of the input images
 
@@ -42,7 +42,7 @@ def _pad(x: torch.Tensor) -> tuple[torch.Tensor, int, int]:
 def _run(model: DcdpStereo, left: torch.Tensor, right: torch.Tensor, max_disp: int, iters: tuple[int, ...] | None):
     lp, h, w = _pad(left)
     rp, _, _ = _pad(right)
-    i8, i4, i2 = (tuple(iters) + (None,) * 3)[:3] if iters is not None else (None, None, None)
+    i8, i4, i2 = level_iters(iters)
     out = model(lp, rp, iters8=i8, iters4=i4, max_disp=max_disp, all_iters=False, iters2=i2)[-1]
     return out[0, 0, :h, :w]
 

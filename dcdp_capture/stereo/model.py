@@ -175,6 +175,11 @@ def _local_level(update, mask, factor, hidden, ctx, fl, fr, d, iters, rx, ry, al
     return out
 
 
+def level_iters(iters: tuple[int, ...] | None) -> tuple[int | None, int | None, int | None]:
+    """(N8, N4[, N2]) -> forward's (iters8, iters4, iters2); a missing count (or None) = the config's."""
+    return (tuple(iters or ()) + (None, None, None))[:3]
+
+
 def get_config(name: str, **overrides) -> StereoConfig:
     from ..errors import DcdpError
 

@@ -9,8 +9,8 @@ it does not, the left-right check fails and the confidence says so.
 The raw SGBM map still has holes (occlusions, textureless areas); the WLS filter (Min et
 al. 2014, guided by the left image, with the right-view matcher for its left-right check)
 fills most of them edge-aware. What is left is filled from the background side of each row
-(occlusions belong to the farther surface), so the output is dense and finite. Confidence is the WLS filter's own left-right map, 0 at filled
-pixels.
+(occlusions belong to the farther surface), so the output is dense and finite. Confidence
+is the WLS filter's own left-right map, 0 at filled pixels.
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ from ..fsutil import atomic_write_json, atomic_write_text, provenance
 from .augment import AugmentConfig
 from .checkpoint import init_from, read_checkpoint, save_checkpoint
 from .data import make_batch, open_source
-from .model import create_model
+from .model import create_model, level_iters
 
 # the arguments that define a run; a resume must not change them (steps may grow)
 FIXED = ("data", "variant", "batch", "size", "seed", "lr", "max_disp", "init")
@@ -135,8 +135,8 @@ def train(args: TrainArgs, progress: Callable[[str], None] = print, resume: bool
                 group["lr"] = lr
             b = {k: v.to(device) for k, v in make_batch(sources, args.seed, step, args.batch, aug).items()}
             valid = b["valid"] & (b["disp"] < args.max_disp)
-            preds = model(b["left"], b["right"], iters8=args.iters[0], iters4=args.iters[1], max_disp=args.max_disp,
-                          iters2=args.iters[2] if len(args.iters) > 2 else None)
+            i8, i4, i2 = level_iters(args.iters)
+            preds = model(b["left"], b["right"], iters8=i8, iters4=i4, max_disp=args.max_disp, iters2=i2)
             loss = sequence_loss(preds, b["disp"], valid, args.gamma)
             opt.zero_grad(set_to_none=True)
             loss.backward()
