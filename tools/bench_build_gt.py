@@ -72,6 +72,23 @@ def emit_json(results: dict, path: Path | None) -> None:
         path.write_text(text + "\n")
 
 
+def with_current_gt_defaults(session: Session) -> Session:
+    """A per-backend copy of a cached session with its [gt] set to this code's defaults (its backend kept),
+    so the benchmark measures what a new session would get; a changed [gt] changes every pair's key, so
+    the pairs are rebuilt. (The cached base session is left alone: its calibration hashes session.toml.)"""
+    import dataclasses
+
+    from dcdp_capture.config import dump_toml
+    from dcdp_capture.fsutil import atomic_write_text
+
+    gt = GtConfig(stereo_model=session.config.gt.stereo_model)
+    if session.config.gt != gt:
+        config = dataclasses.replace(session.config, gt=gt)
+        atomic_write_text(session.config_path, dump_toml(config, header=f"dcdp session '{session.root.name}'"))
+        session = Session(session.root)
+    return session
+
+
 def sim_session(cache: Path, name: str, size: tuple[int, int], pairs: int, views: int, seed: int, k1: float) -> Session:
     """A cached simulated session (rendered once), calibrated with the real calibrate stage."""
     from dcdp_capture.sim import SimRigConfig, simulate_session
@@ -186,7 +203,7 @@ def bench_accuracy(cache: Path, size, pairs: int, views: int, seed: int, k1: flo
             if not same:  # a copy per backend and method: each keeps its own out/pairs (resumable across runs)
                 shutil.rmtree(root, ignore_errors=True)
                 shutil.copytree(base.root, root)
-            s = Session(root)
+            s = with_current_gt_defaults(Session(root))
             shutil.rmtree(s.out_dir / "shards", ignore_errors=True)  # rewritten with the current writer defaults
             t0 = time.perf_counter()
             summary = build_session(s, method=method, model=model, workers=1, progress=say)

@@ -75,7 +75,8 @@ def train(data, out, steps, batch, size, seed, device, variant, lr, max_disp, it
               help="Folder to fill with left/, right/, disp/ (the folder:PATH layout).")
 @click.option("--count", default=1000, show_default=True, type=click.IntRange(1), help="Number of pairs.")
 @click.option("--size", default="512x384", show_default=True, metavar="WxH")
-@click.option("--family", "families", default="planes,thin,weak,photo,clutter", show_default=True, help="Scene families, comma separated.")
+@click.option("--family", "families", default="planes,thin,weak,photo,clutter,flat", show_default=True,
+              help="Scene families, comma separated.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(0), help="First scene seed.")
 @click.option("--supersample", default=2, show_default=True, type=click.IntRange(1, 4))
 @click.option("--near-disp", default="0.06,0.35", show_default=True, metavar="LO,HI",

@@ -9,7 +9,9 @@ x_left - d). Rendering the right view's depth too gives an exact occlusion mask.
 Families (``FAMILIES``): training uses ``planes`` (slanted textured polygons at random depths),
 ``thin`` (plus rods and bars 1-6 px wide), ``weak`` (large weakly textured areas), ``photo``
 (``planes`` and ``thin`` geometry textured mostly with crops of real photographs, sim.textures)
-and ``clutter`` (photo textures on many small parts and short rods at many depths);
+``clutter`` (photo textures on many small parts and short rods at many depths) and ``flat``
+(``photo`` geometry where most planes are nearly uniform, as painted walls, boards and boxes are:
+their depth shows only at their outlines and in the shading);
 ``boxes`` (a floor, a wall and cuboids) and ``fence`` (repetitive bars before a wall) are
 held out for the benchmark. Photometry differs between the views (gain, colour balance,
 noise, blur) through sim.photometry, as two phones differ.
@@ -27,7 +29,7 @@ from ..sim.photometry import Photometry, auto_exposure, to_uint8
 from ..sim.render import Scene, render
 from ..sim.scenes import plane
 
-TRAIN_FAMILIES = ("planes", "thin", "weak", "photo", "clutter")
+TRAIN_FAMILIES = ("planes", "thin", "weak", "photo", "clutter", "flat")
 HELDOUT_FAMILIES = ("boxes", "fence")
 FAMILIES = TRAIN_FAMILIES + HELDOUT_FAMILIES
 
@@ -47,6 +49,14 @@ def _texture(rng, z: float, f: float, weak: float = 0.0, contrast: float = 1.0) 
     c0, c1 = rng.uniform(0.02, 0.5, 3), rng.uniform(0.4, 0.95, 3)
     return {"kind": "noise", "seed": int(rng.integers(1 << 30)), "colors": [c0.tolist(), c1.tolist()],
             "period_m": float(period_px * z / f), "weak_fraction": float(weak), "contrast": float(contrast),
+            "shapes": int(rng.integers(0, 40))}
+
+
+def _flat_texture(rng, z: float, f: float) -> dict:
+    """A nearly uniform surface: two colours within 6 % of each other at a quarter contrast or less."""
+    base = rng.uniform(0.1, 0.8) * rng.uniform(0.7, 1.0, 3)
+    return {"kind": "noise", "seed": int(rng.integers(1 << 30)), "colors": [base.tolist(), (base * rng.uniform(1.0, 1.06)).tolist()],
+            "period_m": float(rng.uniform(40, 400) * z / f), "weak_fraction": 0.0, "contrast": float(rng.uniform(0.05, 0.3)),
             "shapes": int(rng.integers(0, 40))}
 
 
@@ -101,7 +111,8 @@ def scene_description(seed: int, family: str, size: tuple[int, int], f: float,
     d_max = rng.uniform(*near_disp_frac) * w  # disparity of the nearest depth, px at this size
     baseline = d_max * z_near / f
     weak = family == "weak"
-    photo = family in ("photo", "clutter")
+    photo = family in ("photo", "clutter", "flat")
+    flat = family == "flat"
     surfaces: list[dict] = []
     half = 1.2 * z_far * max(w, h) / f  # the background covers the whole view
     u, v = _axes(rng, 35)
@@ -114,9 +125,12 @@ def scene_description(seed: int, family: str, size: tuple[int, int], f: float,
             z = float(np.exp(rng.uniform(np.log(z_near), np.log(z_far * 0.9))))
             r = rng.uniform(*radius_frac) * w * z / f
             uu, vv = _axes(rng, max_tilt)
-            tex = _photo_texture(rng, z, f) if photo else _texture(
-                rng, z, f, rng.uniform(0.3, 0.9) if weak else rng.uniform(0, 0.2),
-                rng.uniform(0.15, 0.6) if weak and rng.uniform() < 0.5 else 1.0)
+            if flat and rng.uniform() < 0.6:
+                tex = _flat_texture(rng, z, f)
+            else:
+                tex = _photo_texture(rng, z, f) if photo else _texture(
+                    rng, z, f, rng.uniform(0.3, 0.9) if weak else rng.uniform(0, 0.2),
+                    rng.uniform(0.15, 0.6) if weak and rng.uniform() < 0.5 else 1.0)
             surfaces.append(plane(len(surfaces), _ray_point(rng, z, f, size), uu, vv,
                                    _polygon(rng, r, r * rng.uniform(0.3, 1.0)), tex))
 
@@ -130,7 +144,10 @@ def scene_description(seed: int, family: str, size: tuple[int, int], f: float,
                 p1 = p0 + rng.uniform(0.04, 0.3) * w * z / f * np.array([np.cos(ang), np.sin(ang), rng.uniform(-0.5, 0.5)])
             else:
                 p1 = _ray_point(rng, z * rng.uniform(0.8, 1.25), f, size)
-            tex = _photo_texture(rng, z, f) if photo else _texture(rng, z, f)
+            if flat and rng.uniform() < 0.6:
+                tex = _flat_texture(rng, z, f)
+            else:
+                tex = _photo_texture(rng, z, f) if photo else _texture(rng, z, f)
             if rng.uniform() < 0.6:
                 surfaces.append({"type": "rod", "id": len(surfaces), "p0": p0.tolist(), "p1": p1.tolist(),
                                  "radius_m": float(rng.uniform(0.5, 3.0) * z / f), "texture": tex})
@@ -144,9 +161,9 @@ def scene_description(seed: int, family: str, size: tuple[int, int], f: float,
                 poly = [[-length / 2, -wd], [length / 2, -wd], [length / 2, wd], [-length / 2, wd]]
                 surfaces.append(plane(len(surfaces), (p0 + p1) / 2, uu, vv, poly, tex))
 
-    if family in ("planes", "weak", "thin", "photo"):
+    if family in ("planes", "weak", "thin", "photo", "flat"):
         add_planes(int(rng.integers(3, 10)))
-    if family == "thin" or (family == "photo" and rng.uniform() < 0.5):
+    if family == "thin" or (family in ("photo", "flat") and rng.uniform() < 0.5):
         add_rods(int(rng.integers(4, 14)))
     if family == "clutter":  # many small parts at many depths, as in a workshop or a shelf (real scenes)
         add_planes(int(rng.integers(2, 6)))

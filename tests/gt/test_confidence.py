@@ -35,7 +35,7 @@ def test_lr_disagreement_is_in_full_resolution_px():
 
 @pytest.mark.parametrize("scale", [0.5, 1.0])
 def test_texture_matters_only_where_the_left_right_check_is_marginal(scale):
-    gt = GtConfig()  # max_lr_px 0.75, max_lr_px_textured 2.0, min_texture 2.0
+    gt = GtConfig(max_lr_px=0.75, max_lr_px_textured=2.0, min_texture=2.0)  # the rule, not the defaults
     img = _textured_and_flat()
     h, w = img.shape
     cols = {"strong": 4, "marginal": 12, "bad": 20}  # columns inside the textured half; + w // 2 in the flat half

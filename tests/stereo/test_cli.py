@@ -77,10 +77,11 @@ def test_stereo_synth_then_train_from_the_folder(tmp_path, run_cli):
     assert json.loads(res.stdout)["steps"] == 2 and "step 2/2" in res.stderr
     from dcdp_capture.commands.options import parse_fraction_range
     from dcdp_capture.commands.stereo import synth
-    from dcdp_capture.stereo.synth import NEAR_DISP_FRAC
+    from dcdp_capture.stereo.synth import NEAR_DISP_FRAC, TRAIN_FAMILIES
 
     default = next(p.default for p in synth.params if p.name == "near_disp")
-    assert parse_fraction_range(default, "--near-disp") == NEAR_DISP_FRAC  # the CLI's default is the renderer's
+    assert parse_fraction_range(default, "--near-disp") == NEAR_DISP_FRAC  # the CLI's defaults are the renderer's
+    assert tuple(next(p.default for p in synth.params if p.name == "families").split(",")) == TRAIN_FAMILIES
     res = run_cli("stereo", "synth", "--out", tmp_path / "data2", "--count", 1, "--near-disp", "0.2,0.1")
     assert res.exit_code == 2 and "0 < LO <= HI <= 1" in res.output and not (tmp_path / "data2").exists()
     res = run_cli("stereo", "train", "--data", "nonsense", "--out", tmp_path / "run2", "--steps", 1)

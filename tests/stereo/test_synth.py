@@ -61,3 +61,25 @@ def test_clutter_has_many_small_parts_at_many_depths():
     assert len(desc["surfaces"]) >= 1 + 2 + 40 + 15
     p = render_pair(11, "clutter", (160, 120), supersample=1, texel_size=64)
     assert len(np.unique(np.round(p.disp[p.valid]))) > 10  # not a few big planes
+
+
+def test_flat_family_has_nearly_uniform_planes():
+    """A flat scene's planes are mostly nearly uniform (two colours within 6 %, a quarter contrast or
+    less); the other families have none such (their noise textures use far-apart colours)."""
+    def flat_planes(family, seed):
+        desc, _ = scene_description(seed, family, (480, 320), 400.0)
+        out = []
+        for s in desc["surfaces"][1:]:
+            tex = s["texture"]
+            if s.get("type") == "plane" and tex["kind"] == "noise":
+                c0, c1 = (np.asarray(c) for c in tex["colors"])
+                if np.all(c1 >= c0 - 1e-9) and np.all(c1 <= 1.06 * c0 + 1e-9):
+                    assert tex["contrast"] <= 0.3
+                    out.append(s)
+        return out, len(desc["surfaces"]) - 1
+
+    counts = [flat_planes("flat", seed) for seed in range(6)]
+    assert sum(len(f) for f, _ in counts) > 0.3 * sum(n for _, n in counts)
+    assert all(not flat_planes(fam, seed)[0] for fam in ("planes", "photo", "clutter") for seed in range(4))
+    p = render_pair(6, "flat", (160, 120), supersample=1, texel_size=64)
+    assert p.valid.all() and p.nonocc.mean() > 0.5
