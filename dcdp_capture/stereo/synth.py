@@ -10,7 +10,7 @@ Families (``FAMILIES``): training uses ``planes`` (slanted textured polygons at 
 ``thin`` (plus rods and bars 1-6 px wide), ``weak`` (large weakly textured areas), ``photo``
 (``planes`` and ``thin`` geometry textured mostly with crops of real photographs, sim.textures)
 ``clutter`` (photo textures on many small parts and short rods at many depths) and ``flat``
-(``photo`` geometry where most planes are nearly uniform, as painted walls, boards and boxes are:
+(``photo`` geometry where most planes and rods are nearly uniform, as painted walls, boards and boxes are:
 their depth shows only at their outlines and in the shading);
 ``boxes`` (a floor, a wall and cuboids) and ``fence`` (repetitive bars before a wall) are
 held out for the benchmark. Photometry differs between the views (gain, colour balance,
@@ -53,7 +53,7 @@ def _texture(rng, z: float, f: float, weak: float = 0.0, contrast: float = 1.0) 
 
 
 def _flat_texture(rng, z: float, f: float) -> dict:
-    """A nearly uniform surface: two colours within 6 % of each other at a quarter contrast or less."""
+    """A nearly uniform surface: two colours within 6 % of each other at 5-30 % contrast."""
     base = rng.uniform(0.1, 0.8) * rng.uniform(0.7, 1.0, 3)
     return {"kind": "noise", "seed": int(rng.integers(1 << 30)), "colors": [base.tolist(), (base * rng.uniform(1.0, 1.06)).tolist()],
             "period_m": float(rng.uniform(40, 400) * z / f), "weak_fraction": 0.0, "contrast": float(rng.uniform(0.05, 0.3)),

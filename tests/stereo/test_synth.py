@@ -64,7 +64,7 @@ def test_clutter_has_many_small_parts_at_many_depths():
 
 
 def test_flat_family_has_nearly_uniform_planes():
-    """A flat scene's planes are mostly nearly uniform (two colours within 6 %, a quarter contrast or
+    """A flat scene's planes are mostly nearly uniform (two colours within 6 %, 30 % contrast or
     less); the other families have none such (their noise textures use far-apart colours)."""
     def flat_planes(family, seed):
         desc, _ = scene_description(seed, family, (480, 320), 400.0)
