@@ -103,7 +103,9 @@ def probe(session: Session, model: str, cache: Path, pairs: int | None) -> dict:
         else:
             from dcdp_capture.stereo.backends import get_backend
 
-            backend = CachedBackend(get_backend(model), cache / "stereo", f"{session.root.name}_{Path(model).name}")
+            stereo = get_backend(model)  # cached under its identity (a network's weights hash), not its file name
+            tag = f"{session.root.name}_{hashlib.sha256(stereo.identity.encode()).hexdigest()[:12]}"
+            backend = CachedBackend(stereo, cache / "stereo", tag)
         built = build_pair(session, pid, g, backend, "exact")
         every = build_pair(session, pid, g, TrustAll(backend), "exact")["sample"]
         grid = sample_grid(session, pid, g.image_size)
