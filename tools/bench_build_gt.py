@@ -26,6 +26,7 @@ Renders are cached under --cache (outside the repository; default /tmp/dcdp_benc
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -42,7 +43,8 @@ sys.path.insert(0, str(REPO))
 
 from dcdp_capture.calib.accuracy import write_true_calibration  # noqa: E402
 from dcdp_capture.calib.session_stage import calibrate_session  # noqa: E402
-from dcdp_capture.config import BoardConfig, GtConfig, SessionConfig  # noqa: E402
+from dcdp_capture.config import BoardConfig, GtConfig, SessionConfig, dump_toml  # noqa: E402
+from dcdp_capture.fsutil import atomic_write_text  # noqa: E402
 from dcdp_capture.gt.build import build_session, load_geometry  # noqa: E402
 from dcdp_capture.gt.pair import build_pair  # noqa: E402
 from dcdp_capture.gt.truth_eval import (  # noqa: E402
@@ -76,11 +78,6 @@ def with_current_gt_defaults(session: Session) -> Session:
     """A per-backend copy of a cached session with its [gt] set to this code's defaults (its backend kept),
     so the benchmark measures what a new session would get; a changed [gt] changes every pair's key, so
     the pairs are rebuilt. (The cached base session is left alone: its calibration hashes session.toml.)"""
-    import dataclasses
-
-    from dcdp_capture.config import dump_toml
-    from dcdp_capture.fsutil import atomic_write_text
-
     gt = GtConfig(stereo_model=session.config.gt.stereo_model)
     if session.config.gt != gt:
         config = dataclasses.replace(session.config, gt=gt)

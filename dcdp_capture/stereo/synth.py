@@ -120,17 +120,23 @@ def scene_description(seed: int, family: str, size: tuple[int, int], f: float,
                            _photo_texture(rng, z_far, f) if photo else
                            _texture(rng, z_far, f, rng.uniform(0.3, 0.8) if weak else rng.uniform(0, 0.3))))
 
+    def surface_texture(z: float, noise) -> dict:
+        """A part's texture: nearly uniform (60 % in ``flat``), a photo (photo families) or ``noise()``.
+
+        ``noise`` is called only when chosen, so each family draws from ``rng`` in the same order as ever.
+        """
+        if flat and rng.uniform() < 0.6:
+            return _flat_texture(rng, z, f)
+        return _photo_texture(rng, z, f) if photo else noise()
+
     def add_planes(n: int, max_tilt: float = 65.0, radius_frac: tuple[float, float] = (0.05, 0.35)) -> None:
         for _ in range(n):
             z = float(np.exp(rng.uniform(np.log(z_near), np.log(z_far * 0.9))))
             r = rng.uniform(*radius_frac) * w * z / f
             uu, vv = _axes(rng, max_tilt)
-            if flat and rng.uniform() < 0.6:
-                tex = _flat_texture(rng, z, f)
-            else:
-                tex = _photo_texture(rng, z, f) if photo else _texture(
-                    rng, z, f, rng.uniform(0.3, 0.9) if weak else rng.uniform(0, 0.2),
-                    rng.uniform(0.15, 0.6) if weak and rng.uniform() < 0.5 else 1.0)
+            tex = surface_texture(z, lambda: _texture(
+                rng, z, f, rng.uniform(0.3, 0.9) if weak else rng.uniform(0, 0.2),
+                rng.uniform(0.15, 0.6) if weak and rng.uniform() < 0.5 else 1.0))
             surfaces.append(plane(len(surfaces), _ray_point(rng, z, f, size), uu, vv,
                                    _polygon(rng, r, r * rng.uniform(0.3, 1.0)), tex))
 
@@ -144,10 +150,7 @@ def scene_description(seed: int, family: str, size: tuple[int, int], f: float,
                 p1 = p0 + rng.uniform(0.04, 0.3) * w * z / f * np.array([np.cos(ang), np.sin(ang), rng.uniform(-0.5, 0.5)])
             else:
                 p1 = _ray_point(rng, z * rng.uniform(0.8, 1.25), f, size)
-            if flat and rng.uniform() < 0.6:
-                tex = _flat_texture(rng, z, f)
-            else:
-                tex = _photo_texture(rng, z, f) if photo else _texture(rng, z, f)
+            tex = surface_texture(z, lambda: _texture(rng, z, f))
             if rng.uniform() < 0.6:
                 surfaces.append({"type": "rod", "id": len(surfaces), "p0": p0.tolist(), "p1": p1.tolist(),
                                  "radius_m": float(rng.uniform(0.5, 3.0) * z / f), "texture": tex})
