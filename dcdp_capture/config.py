@@ -316,6 +316,17 @@ def load_layers(paths: list[Path]) -> SessionConfig:
 # --------------------------------------------------------------------------- writing
 
 
+def differs_from_defaults(section: Any) -> dict[str, tuple[Any, Any]]:
+    """{key: (value, this version's default)} for the keys of a config section that differ from the defaults.
+
+    A session.toml holds every key as it was when the session was created, so this is also how a
+    session made by an older dcdp shows the defaults that changed since.
+    """
+    default = type(section)()
+    return {f.name: (getattr(section, f.name), getattr(default, f.name))
+            for f in dataclasses.fields(section) if getattr(section, f.name) != getattr(default, f.name)}
+
+
 def config_to_dict(cfg: SessionConfig) -> dict[str, Any]:
     return {name: dataclasses.asdict(getattr(cfg, name)) for name in SECTIONS}
 

@@ -101,6 +101,14 @@ def test_layers_merge_in_order_and_errors_name_the_layer(tmp_path):
         load_layers([board, bad])
 
 
+def test_differs_from_defaults_names_the_changed_keys_only():
+    from dcdp_capture.config import GtConfig, differs_from_defaults
+
+    assert differs_from_defaults(GtConfig()) == {}
+    old = GtConfig(max_lr_px=0.75, crop_px=40)  # 40 is the default: not listed
+    assert differs_from_defaults(old) == {"max_lr_px": (0.75, GtConfig().max_lr_px)}
+
+
 def test_config_is_immutable():
     cfg = SessionConfig(board=BoardConfig(cols=9, rows=6, square_mm=25.0))
     with pytest.raises(AttributeError):

@@ -44,6 +44,17 @@ def parse_size(value: str | None) -> tuple[int, int] | None:
     return w, h
 
 
+def parse_iters(value: str, option: str = "--iters") -> tuple[int, ...]:
+    """'N8,N4[,N2]' -> refinement counts per level of the stereo network (each >= 0)."""
+    try:
+        counts = tuple(int(v) for v in value.split(","))
+    except ValueError:
+        counts = ()
+    if len(counts) not in (2, 3) or min(counts) < 0:
+        raise click.BadParameter(f"{option} {value}: write two or three counts >= 0, e.g. 8,4,3.")
+    return counts
+
+
 def parse_fraction_range(value: str, name: str) -> tuple[float, float]:
     """'LO,HI' with 0 < LO <= HI <= 1 -> (lo, hi)."""
     try:

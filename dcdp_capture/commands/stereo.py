@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .options import emit_json, json_option, parse_fraction_range, parse_size, progress
+from .options import emit_json, json_option, parse_fraction_range, parse_iters, parse_size, progress
 
 
 @click.group()
@@ -48,12 +48,7 @@ def train(data, out, steps, batch, size, seed, device, variant, lr, max_disp, it
     w, h = parse_size(size)
     if w % 8 or h % 8:
         raise click.BadParameter(f"--size {size}: both sides must be multiples of 8.")
-    try:
-        counts = tuple(int(v) for v in iters.split(","))
-    except ValueError:
-        counts = ()
-    if len(counts) not in (2, 3) or min(counts) < 0:
-        raise click.BadParameter(f"--iters {iters}: write two or three counts, e.g. 6,3,2.")
+    counts = parse_iters(iters)
     if init == "shipped":
         from ..stereo.backends import shipped_weights
 

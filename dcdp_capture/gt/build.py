@@ -21,6 +21,7 @@ import numpy as np
 
 from ..calib.rectify import load_maps
 from ..calib.session_stage import load_calibration
+from ..config import differs_from_defaults
 from ..errors import DcdpError, SessionError
 from ..fsutil import atomic_path, provenance, sha256_file
 from ..session import Session
@@ -143,6 +144,10 @@ def build_session(
             todo.append(pid)
     say(f"build-gt: {len(ids)} scene pairs, {len(ids) - len(todo)} already built, backend {model}, back-projection {method}"
         + (f", {len(rejected)} rejected in review left out" if rejected else ""))
+    changed = differs_from_defaults(cfg.gt)
+    if changed:
+        say("build-gt: session.toml [gt] differs from this version's defaults: "
+            + ", ".join(f"{k} = {v!r} (default {d!r})" for k, (v, d) in changed.items()))
     failures: dict[str, str] = {}
     with session.update_manifest() as m:
         m.set_stage("build-gt", "running", pairs=len(ids))
@@ -167,6 +172,7 @@ def build_session(
         "shards": [session.rel(p) for p in shards],
         "backproject": method,
         "stereo_model": model,
+        "gt_not_default": {k: {"value": v, "default": d} for k, (v, d) in changed.items()},
         "sign_vs_exact_px": sign_method_error(
             tuple(calib["image_size"]), *[np.asarray(calib[k]) for k in ("K_left", "D_left", "R1", "P1")]
         ),

@@ -57,6 +57,7 @@ class NetworkBackend:
     path: Path
     device: str = "cpu"
     strip_pixels: float = 4e6
+    iters: tuple[int, ...] | None = None  # (N8, N4[, N2]) refinement steps; None: the checkpoint's config
     name: str = field(init=False)
     lr_sigma_px: float = field(default=1.0, init=False)  # confidence = exp(-|dL - dR| / lr_sigma_px); set from infer
 
@@ -74,18 +75,25 @@ class NetworkBackend:
         """What its results depend on: the weights' content, not their path (new shipped weights rebuild)."""
         from ..fsutil import sha256_file
 
-        return f"{self.model.cfg.name}:sha256:{sha256_file(self.path)}"
+        steps = "" if self.iters is None else ":iters" + ",".join(map(str, self.iters))
+        return f"{self.model.cfg.name}:sha256:{sha256_file(self.path)}{steps}"
 
     def disparity(self, left: np.ndarray, right: np.ndarray, max_disp: int = 256) -> tuple[np.ndarray, np.ndarray]:
         from .infer import predict
 
         _check_pair(left, right)
-        disp, conf = predict(self.model, left, right, max_disp, device=self.device, strip_pixels=self.strip_pixels)
+        disp, conf = predict(self.model, left, right, max_disp, device=self.device, strip_pixels=self.strip_pixels,
+                             iters=self.iters)
         return disp, conf
 
 
-def get_backend(model: str = "shipped", device: str = "cpu") -> SgbmBackend | NetworkBackend:
-    """``sgbm`` (SGBM + WLS), ``sgbm-raw`` (no WLS), ``shipped`` (bundled weights) or a checkpoint path."""
+def get_backend(model: str = "shipped", device: str = "cpu", iters: tuple[int, ...] | None = None) -> SgbmBackend | NetworkBackend:
+    """``sgbm`` (SGBM + WLS), ``sgbm-raw`` (no WLS), ``shipped`` (bundled weights) or a checkpoint path.
+
+    ``iters`` (N8, N4[, N2]): a network's refinement steps per level (None: its checkpoint's).
+    """
+    if iters is not None and model in ("sgbm", "sgbm-raw"):
+        raise DcdpError(f"--iters applies to the network, not to '{model}'.")
     if model == "sgbm":
         return SgbmBackend(wls=True)
     if model == "sgbm-raw":
@@ -97,5 +105,5 @@ def get_backend(model: str = "shipped", device: str = "cpu") -> SgbmBackend | Ne
                 "no trained stereo weights are bundled with this dcdp yet; use --model sgbm or a checkpoint PATH "
                 "(train one with `dcdp stereo train`)."
             )
-        return NetworkBackend(path, device)
-    return NetworkBackend(Path(model), device)
+        return NetworkBackend(path, device, iters=iters)
+    return NetworkBackend(Path(model), device, iters=iters)

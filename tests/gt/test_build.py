@@ -25,8 +25,12 @@ def test_exact_backprojection_of_true_disparity_recovers_the_true_depth(truth_se
 
 
 def test_session_build_with_sgbm_writes_valid_shards_and_resumes(truth_session):
-    summary = build_session(truth_session, model="sgbm")
+    said = []
+    summary = build_session(truth_session, model="sgbm", progress=said.append)
     assert summary["built"] == 2 and summary["failed"] == {}
+    # the fixture's session.toml chose sgbm: the build says so, and what this version's default is
+    assert summary["gt_not_default"] == {"stereo_model": {"value": "sgbm", "default": "shipped"}}
+    assert any("stereo_model = 'sgbm' (default 'shipped')" in line for line in said)
     shard = truth_session.root / summary["shards"][0]
     assert verify_shard(shard) == []
     with ShardReader(shard) as r:

@@ -55,6 +55,23 @@ def test_disparity_with_the_shipped_network(tmp_path, run_cli):
     assert d.shape == (64, 96) and d.dtype == np.float32 and np.isfinite(d).all()
 
 
+def test_disparity_iters_reach_the_network(tmp_path, run_cli):
+    left, right = _pair_files(tmp_path)
+    save_checkpoint(tmp_path / "m.pt", create_model("dcdp-stereo-xs2"))
+    outs = {}
+    for iters in ("2,2,2", "2,2,0"):
+        res = run_cli("disparity", left, right, "--out", tmp_path / f"{iters}.npy", "--model", tmp_path / "m.pt",
+                      "--max-disp", 48, "--iters", iters, "--json")
+        assert res.exit_code == 0, res.output
+        assert json.loads(res.stdout)["iters"] == [int(v) for v in iters.split(",")]
+        outs[iters] = np.load(tmp_path / f"{iters}.npy")
+    assert not np.array_equal(outs["2,2,2"], outs["2,2,0"])  # the 1/2 level ran in one and not the other
+    res = run_cli("disparity", left, right, "--out", tmp_path / "s.npy", "--model", "sgbm", "--iters", "8,4")
+    assert res.exit_code != 0 and "applies to the network" in res.output
+    res = run_cli("disparity", left, right, "--out", tmp_path / "s.npy", "--model", tmp_path / "m.pt", "--iters", "8")
+    assert res.exit_code == 2 and "two or three counts" in res.output
+
+
 def test_disparity_user_errors(tmp_path, run_cli):
     left, right = _pair_files(tmp_path)
     res = run_cli("disparity", tmp_path / "missing.png", right, "--out", tmp_path / "x.npy", "--model", "sgbm")
