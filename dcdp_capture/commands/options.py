@@ -57,13 +57,13 @@ def parse_iters(value: str, option: str = "--iters") -> tuple[int, ...]:
 
 def parse_fraction_range(value: str, name: str) -> tuple[float, float]:
     """'LO,HI' with 0 < LO <= HI <= 1 -> (lo, hi)."""
+    from ..errors import DcdpError
+    from ..stereo.synth import fraction_range
+
     try:
-        lo, hi = (float(v) for v in value.split(","))
-    except ValueError:
-        raise click.BadParameter(f"'{value}' is not a range; write it as LO,HI, e.g. 0.02,0.2.", param_hint=name) from None
-    if not 0 < lo <= hi <= 1:
-        raise click.BadParameter(f"'{value}' must satisfy 0 < LO <= HI <= 1.", param_hint=name)
-    return lo, hi
+        return fraction_range(value)
+    except DcdpError as exc:
+        raise click.BadParameter(str(exc), param_hint=name) from None
 
 
 def size_option(default: str | None, help: str):

@@ -16,7 +16,7 @@ def stereo() -> None:
 
 @stereo.command("train")
 @click.option("--data", required=True, metavar="SPEC",
-              help="synth[:FAMILY,...], sceneflow:PATH or folder:PATH; join several with '+'.")
+              help="synth[:FAMILY,...][@LO,HI] (LO,HI: nearest disparity / width), sceneflow:PATH or folder:PATH; join several with '+'.")
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path), help="Run folder.")
 @click.option("--steps", default=20000, show_default=True, type=click.IntRange(1), help="Total optimizer steps.")
 @click.option("--batch", default=4, show_default=True, type=click.IntRange(1))

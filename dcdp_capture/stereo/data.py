@@ -1,7 +1,8 @@
 """Training data sources behind one spec string, and the deterministic batch sampler.
 
-``--data`` is ``synth`` (procedural pairs on the simulator's renderer), ``sceneflow:PATH``
-or ``folder:PATH``; several may be joined with ``+`` (sampled in proportion to 1:1).
+``--data`` is ``synth[:FAMILY,...][@LO,HI]`` (procedural pairs on the simulator's renderer;
+LO,HI: the nearest depth's disparity as a fraction of the width), ``sceneflow:PATH`` or
+``folder:PATH``; several may be joined with ``+`` (sampled in proportion to 1:1).
 A batch is a pure function of (seed, step): sample j of step s draws its source, index and
 augmentation from ``np.random.default_rng([seed, s, j])``, so a resumed run sees exactly
 the batches an uninterrupted one would.

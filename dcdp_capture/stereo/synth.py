@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import DcdpError
 from ..sim.camera import Camera
 from ..sim.photometry import Photometry, auto_exposure, to_uint8
 from ..sim.render import Scene, render
@@ -248,22 +249,41 @@ def render_pair(seed: int, family: str = "planes", size: tuple[int, int] = (512,
     return SynthPair(left, right, disp, valid, nonocc, meta)
 
 
+def fraction_range(text: str) -> tuple[float, float]:
+    """'LO,HI' with 0 < LO <= HI <= 1 -> (lo, hi); DcdpError otherwise."""
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise DcdpError(f"'{text}' is not a range; write it as LO,HI, e.g. 0.02,0.2.") from None
+    if not 0 < lo <= hi <= 1:
+        raise DcdpError(f"'{text}' must satisfy 0 < LO <= HI <= 1.")
+    return lo, hi
+
+
 class SynthSource:
-    """Endless procedural training pairs (training families only); load(i) renders scene i."""
+    """Endless procedural training pairs (training families only); load(i) renders scene i.
+
+    ``options``: ``FAMILY,...`` (default: TRAIN_FAMILIES), optionally followed by ``@LO,HI``, the
+    nearest depth's disparity as a fraction of the width (default NEAR_DISP_FRAC), as in
+    ``synth:clutter,flat@0.02,0.2`` or ``synth:@0.02,0.2``.
+    """
 
     def __init__(self, size: tuple[int, int] = (512, 384), options: str | None = None, supersample: int = 2):
         self.size, self.supersample = tuple(size), supersample
-        self.families = tuple(options.split(",")) if options else TRAIN_FAMILIES
+        names, _, near = (options or "").partition("@")
+        self.families = tuple(names.split(",")) if names else TRAIN_FAMILIES
         for fam in self.families:
             if fam not in FAMILIES:
-                from ..errors import DcdpError
-
                 raise DcdpError(f"unknown synthetic family '{fam}' in --data synth:... (known: {', '.join(FAMILIES)}).")
+        try:
+            self.near_disp_frac = fraction_range(near) if near else NEAR_DISP_FRAC
+        except DcdpError as exc:
+            raise DcdpError(f"--data synth:...@{near}: {exc}") from None
 
     def __len__(self) -> int:
         return 1 << 31  # seeds; training seeds stay below the benchmark's (see tools/bench_stereo.py)
 
     def load(self, i: int):
         fam = self.families[i % len(self.families)]
-        p = render_pair(i, fam, self.size, self.supersample)
+        p = render_pair(i, fam, self.size, self.supersample, near_disp_frac=self.near_disp_frac)
         return p.left.astype(np.float32) / 255, p.right.astype(np.float32) / 255, p.disp, p.valid

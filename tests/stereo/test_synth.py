@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from dcdp_capture.sim.camera import Camera
-from dcdp_capture.stereo.synth import FAMILIES, NEAR_DISP_FRAC, render_pair, scene_description
+from dcdp_capture.errors import DcdpError
+from dcdp_capture.stereo.synth import FAMILIES, NEAR_DISP_FRAC, TRAIN_FAMILIES, SynthSource, render_pair, scene_description
 from dcdp_capture.sim.render import Scene, render
 
 
@@ -54,6 +55,18 @@ def test_near_disp_frac_sets_the_nearest_disparity_and_defaults_unchanged():
     large = render_pair(4, "photo", (w, 64), supersample=1, texel_size=64, near_disp_frac=(0.3, 0.35))
     assert small.disp.max() <= 0.03 * w + 1e-3 and large.disp.max() > 3 * small.disp.max()
     assert small.meta["near_disp_frac"] == [0.02, 0.03]
+
+
+def test_synth_source_takes_a_near_disparity_range():
+    src = SynthSource((96, 64), "photo@0.02,0.03", supersample=1)
+    left, _, disp, _ = src.load(4)
+    ref = render_pair(4, "photo", (96, 64), supersample=1, near_disp_frac=(0.02, 0.03))
+    assert np.array_equal(disp, ref.disp) and disp.max() <= 0.03 * 96 + 1e-3
+    assert SynthSource(options="@0.02,0.2").families == TRAIN_FAMILIES
+    assert SynthSource(options="flat").near_disp_frac == NEAR_DISP_FRAC
+    for bad in ("photo@0.3,0.1", "photo@0.2", "photo@a,b"):
+        with pytest.raises(DcdpError, match="synth"):
+            SynthSource(options=bad)
 
 
 def test_clutter_has_many_small_parts_at_many_depths():
