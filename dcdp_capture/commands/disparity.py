@@ -52,8 +52,9 @@ def disparity(left, right, out, model, max_disp, device, iters, png, conf_path, 
     if png is not None:
         write_image(png, disparity_colour(disp, max_disp=None))
     h, w = disp.shape
+    steps = getattr(backend, "iters", None)  # None: the checkpoint's own counts (and for SGBM)
     info = {"out": str(out), "model": backend.name, "size": [w, h], "max_disp": max_disp,
-            "iters": list(getattr(backend, "iters", None) or []) or None, "seconds": round(seconds, 3),
+            "iters": list(steps) if steps else None, "seconds": round(seconds, 3),
             "disp_min_px": float(disp.min()), "disp_max_px": float(disp.max()),
             "mean_confidence": float(conf.mean()) if conf is not None else None}
     atomic_write_json(out.with_name(out.name + ".json"),

@@ -93,7 +93,7 @@ def get_backend(model: str = "shipped", device: str = "cpu", iters: tuple[int, .
     ``iters`` (N8, N4[, N2]): a network's refinement steps per level (None: its checkpoint's).
     """
     if iters is not None and model in ("sgbm", "sgbm-raw"):
-        raise DcdpError(f"--iters applies to the network, not to '{model}'.")
+        raise DcdpError(f"refinement steps (--iters) apply to the network, not to '{model}'.")
     if model == "sgbm":
         return SgbmBackend(wls=True)
     if model == "sgbm-raw":

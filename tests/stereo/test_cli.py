@@ -7,7 +7,7 @@ import json
 import numpy as np
 import torch
 
-from dcdp_capture.imageio import write_image
+from dcdp_capture.imageio import read_image, write_image
 from dcdp_capture.stereo.checkpoint import save_checkpoint
 from dcdp_capture.stereo.model import create_model
 from dcdp_capture.stereo.synth import render_pair
@@ -56,19 +56,24 @@ def test_disparity_with_the_shipped_network(tmp_path, run_cli):
 
 
 def test_disparity_iters_reach_the_network(tmp_path, run_cli):
+    from dcdp_capture.stereo.backends import get_backend
+    from dcdp_capture.stereo.infer import predict
+
     left, right = _pair_files(tmp_path)
-    save_checkpoint(tmp_path / "m.pt", create_model("dcdp-stereo-xs2"))
+    model = get_backend("shipped").model  # trained: its 1/2 level changes the answer
     outs = {}
-    for iters in ("2,2,2", "2,2,0"):
-        res = run_cli("disparity", left, right, "--out", tmp_path / f"{iters}.npy", "--model", tmp_path / "m.pt",
-                      "--max-disp", 48, "--iters", iters, "--json")
+    for iters in ((2, 2, 2), (2, 2, 0)):
+        text = ",".join(map(str, iters))
+        res = run_cli("disparity", left, right, "--out", tmp_path / f"{text}.npy", "--max-disp", 48, "--iters", text, "--json")
         assert res.exit_code == 0, res.output
-        assert json.loads(res.stdout)["iters"] == [int(v) for v in iters.split(",")]
-        outs[iters] = np.load(tmp_path / f"{iters}.npy")
-    assert not np.array_equal(outs["2,2,2"], outs["2,2,0"])  # the 1/2 level ran in one and not the other
+        assert json.loads(res.stdout)["iters"] == list(iters)
+        outs[iters] = np.load(tmp_path / f"{text}.npy")
+        expected, _ = predict(model, read_image(left), read_image(right), 48, iters=iters)
+        np.testing.assert_array_equal(outs[iters], expected)
+    assert np.abs(outs[(2, 2, 2)] - outs[(2, 2, 0)]).max() > 0.01
     res = run_cli("disparity", left, right, "--out", tmp_path / "s.npy", "--model", "sgbm", "--iters", "8,4")
-    assert res.exit_code != 0 and "applies to the network" in res.output
-    res = run_cli("disparity", left, right, "--out", tmp_path / "s.npy", "--model", tmp_path / "m.pt", "--iters", "8")
+    assert res.exit_code != 0 and "apply to the network" in res.output
+    res = run_cli("disparity", left, right, "--out", tmp_path / "s.npy", "--iters", "8")
     assert res.exit_code == 2 and "two or three counts" in res.output
 
 
