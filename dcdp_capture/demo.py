@@ -32,8 +32,7 @@ class DemoConfig:
     workers: int = 2
     train_epochs: int = 2
     train_crop_wh: tuple[int, int] = (128, 96)
-    # no trained stereo weights ship yet, so the demo's ground truth uses the classical backend
-    stereo_model: str = "sgbm"
+    stereo_model: str = "shipped"  # build-gt's default backend (the bundled network); "sgbm" is the classical one
 
 
 def demo_session_config(cfg: DemoConfig) -> SessionConfig:

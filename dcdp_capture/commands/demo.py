@@ -17,12 +17,16 @@ from .options import emit_json, json_option, progress, size_option
 @click.option("--seed", default=0, show_default=True, help="Seed of the simulated rig and scenes.")
 @click.option("--train-epochs", default=2, show_default=True, type=click.IntRange(1, 1000), help="Epochs of the tiny DiFuse-Net run.")
 @click.option("--workers", default=2, show_default=True, type=click.IntRange(1, 64), help="Processes for the parallel stages.")
+@click.option("--stereo-model", default="shipped", show_default=True,
+              help="build-gt's disparity backend: shipped (the bundled network), sgbm, or a checkpoint PATH.")
 @json_option
-def demo(out_dir: Path, size: tuple[int, int], calib_views: int, pairs: int, seed: int, train_epochs: int, workers: int, as_json: bool) -> None:
+def demo(out_dir: Path, size: tuple[int, int], calib_views: int, pairs: int, seed: int, train_epochs: int, workers: int,
+         stereo_model: str, as_json: bool) -> None:
     """Simulate a rig session and run every stage on it; re-running resumes."""
     from ..demo import DemoConfig, format_summary, run_demo
 
-    cfg = DemoConfig(size=size, calib_views=calib_views, scene_pairs=pairs, seed=seed, workers=workers, train_epochs=train_epochs)
+    cfg = DemoConfig(size=size, calib_views=calib_views, scene_pairs=pairs, seed=seed, workers=workers, train_epochs=train_epochs,
+                     stereo_model=stereo_model)
     summary = run_demo(out_dir, cfg, progress=progress)
     if as_json:
         emit_json(summary)
