@@ -97,15 +97,14 @@ def probe(session: Session, model: str, cache: Path, pairs: int | None) -> dict:
     bins: dict[str, int] = {}
     add = lambda k, m: bins.__setitem__(k, bins.get(k, 0) + int(m.sum()))  # noqa: E731
     errs = []
-    for pid in session.complete_pairs("scenes")[:pairs]:
-        if model == "truth":
-            backend = TruthBackend(session, pid, g)
-        else:
-            from dcdp_capture.stereo.backends import get_backend
+    if model != "truth":  # one backend for every pair (loading and hashing the weights once)
+        from dcdp_capture.stereo.backends import get_backend
 
-            stereo = get_backend(model)  # cached under its identity (a network's weights hash), not its file name
-            tag = f"{session.root.name}_{hashlib.sha256(stereo.identity.encode()).hexdigest()[:12]}"
-            backend = CachedBackend(stereo, cache / "stereo", tag)
+        stereo = get_backend(model)  # cached under its identity (a network's weights hash), not its file name
+        tag = f"{session.root.name}_{hashlib.sha256(stereo.identity.encode()).hexdigest()[:12]}"
+        cached = CachedBackend(stereo, cache / "stereo", tag)
+    for pid in session.complete_pairs("scenes")[:pairs]:
+        backend = TruthBackend(session, pid, g) if model == "truth" else cached
         built = build_pair(session, pid, g, backend, "exact")
         every = build_pair(session, pid, g, TrustAll(backend), "exact")["sample"]
         grid = sample_grid(session, pid, g.image_size)
