@@ -90,17 +90,9 @@ class GtConfig:
     )
     stereo_model: str = _opt("shipped", "disparity backend: shipped (bundled network), sgbm, or a checkpoint path")
     min_depth_m: float = _opt(0.25, "nearest depth to expect; sets the disparity search range", min_excl=0.0)
-    confidence: str = _opt(
-        "learned",
-        "which disparities to trust: learned (the shipped network's error model) or lr (left-right and texture rules)",
-        choices=("learned", "lr"),
-    )
-    max_error_prob: float = _opt(
-        0.5, "learned: highest predicted probability of a > 2 px error that a disparity may have", min=0.0, max=1.0
-    )
-    max_lr_px: float = _opt(2.0, "lr rule: left-right disagreement (full-res px) trusted anywhere", min_excl=0.0)
+    max_lr_px: float = _opt(2.0, "network: left-right disagreement (full-res px) trusted anywhere", min_excl=0.0)
     max_lr_px_textured: float = _opt(
-        3.0, "lr rule: larger left-right disagreement (full-res px) trusted where the texture reaches min_texture", min_excl=0.0
+        3.0, "network: larger left-right disagreement (full-res px) trusted where the texture reaches min_texture", min_excl=0.0
     )
     min_confidence: float = _opt(0.5, "sgbm: the WLS filter's left-right confidence a disparity needs", min=0.0, max=1.0)
     min_texture: float = _opt(

@@ -9,7 +9,8 @@ bin (percent of the truth-valid pixels):
 * ``no_match``: some full-resolution pixel under it has no match in the right view (left margin,
   rectification border, occlusion: truth_eval.right_view_unmatched); no stereo can give it a
   ground truth, so the mask SHOULD drop it;
-* ``kept``: in the mask (split into error <= 2 px and bad-2);
+* ``kept``: in the mask (split into error <= 2 px and bad-2; ``no_match_kept`` and
+  ``no_match_kept_bad2`` count the no-match pixels the mask keeps anyway, and how many of them err);
 * ``dropped_wrong`` / ``dropped_right``: matchable but dropped, where the same build with every
   disparity trusted has an error > 2 px (the mask was right to drop it) / <= 2 px (a correct
   disparity lost); ``dropped_unbuilt``: no value even with every disparity trusted (sampling, the
@@ -97,18 +98,15 @@ def probe(session: Session, model: str, cache: Path, pairs: int | None) -> dict:
     bins: dict[str, int] = {}
     add = lambda k, m: bins.__setitem__(k, bins.get(k, 0) + int(m.sum()))  # noqa: E731
     errs = []
-    error_model = None
     if model != "truth":  # one backend for every pair (loading and hashing the weights once)
-        from dcdp_capture.gt.error_model import error_model_for
         from dcdp_capture.stereo.backends import get_backend
 
         stereo = get_backend(model)  # cached under its identity (a network's weights hash), not its file name
         tag = f"{session.root.name}_{hashlib.sha256(stereo.identity.encode()).hexdigest()[:12]}"
         cached = CachedBackend(stereo, cache / "stereo", tag)
-        error_model = error_model_for(stereo, session.config.gt.confidence)  # as build-gt chooses it
     for pid in session.complete_pairs("scenes")[:pairs]:
         backend = TruthBackend(session, pid, g) if model == "truth" else cached
-        built = build_pair(session, pid, g, backend, "exact", error_model)
+        built = build_pair(session, pid, g, backend, "exact")
         every = build_pair(session, pid, g, TrustAll(backend), "exact")["sample"]
         grid = sample_grid(session, pid, g.image_size)
         inv_true, ok = true_inv_depth_on_grid(session, pid, g.image_size)
@@ -135,8 +133,7 @@ def probe(session: Session, model: str, cache: Path, pairs: int | None) -> dict:
         print(f"probe: pair {pid}: kept {100 * mask.sum() / ok.sum():.1f} %, stereo scale {built['stereo_scale']}", file=sys.stderr, flush=True)
     e = np.concatenate(errs)
     t = bins["truth_valid"]
-    out = {"mask_rule": "learned" if error_model else "lr"}
-    out.update({k: round(100 * v / t, 2) for k, v in bins.items() if k != "truth_valid"})
+    out = {k: round(100 * v / t, 2) for k, v in bins.items() if k != "truth_valid"}
     out["kept_of_matchable"] = round(100 * bins["kept_matchable"] / max(t - bins["no_match"], 1), 2)
     out.update(median_px=round(float(np.median(e)), 4), bad1_pct=round(float(100 * (e > 1).mean()), 2),
                bad2_pct=round(float(100 * (e > 2).mean()), 2), truth_valid_px=t)

@@ -92,19 +92,15 @@ def _init_worker(root: str, model: str, device: str) -> None:
 
     from ..stereo.backends import get_backend
 
-    from .error_model import error_model_for
-
     torch.set_num_threads(1)
     session = Session(Path(root))
-    backend = get_backend(model, device)
-    _WORKER.update(session=session, geometry=load_geometry(session), backend=backend,
-                   error_model=error_model_for(backend, session.config.gt.confidence))
+    _WORKER.update(session=session, geometry=load_geometry(session), backend=get_backend(model, device))
 
 
 def _process(pair_id: str, method: str, key: str) -> dict[str, Any]:
     session, geometry, backend = _WORKER["session"], _WORKER["geometry"], _WORKER["backend"]
     try:
-        result = build_pair(session, pair_id, geometry, backend, method, _WORKER["error_model"])
+        result = build_pair(session, pair_id, geometry, backend, method)
     except DcdpError as exc:
         return {"pair_id": pair_id, "error": str(exc)}
     entry = session.manifest().pairs("scenes").get(pair_id, {})
@@ -132,12 +128,8 @@ def build_session(
     if not (session.out_dir / "maps_full.npz").is_file():
         raise SessionError(f"{session.out_dir / 'maps_full.npz'} is missing; run `dcdp calibrate {session.root}` first.")
     from ..stereo.backends import get_backend
-    from .error_model import error_model_for
 
-    backend = get_backend(model, device)  # e.g. no shipped weights: one sentence, before any work
-    error_model = error_model_for(backend, cfg.gt.confidence)
-    identity = backend.identity + (f"+{error_model.identity}" if error_model else "")
-    mask_rule = "learned error model" if error_model else ("left-right rule" if backend.lr_sigma_px else "sgbm rule")
+    identity = get_backend(model, device).identity  # e.g. no shipped weights: one sentence, before any work
     rejected = rejected_pairs(session)  # `dcdp annotate` rejections: left out of the shards, files kept
     ids = [pid for pid in session.complete_pairs("scenes") if pid not in rejected]
     inventory = session.inventory()
@@ -150,12 +142,8 @@ def build_session(
         keys[pid] = pair_key(session, pid, method, identity)
         if force or _stored_key(_pair_path(session, pid)) != keys[pid]:
             todo.append(pid)
-    say(f"build-gt: {len(ids)} scene pairs, {len(ids) - len(todo)} already built, backend {model}, back-projection {method}, "
-        f"mask: {mask_rule}"
+    say(f"build-gt: {len(ids)} scene pairs, {len(ids) - len(todo)} already built, backend {model}, back-projection {method}"
         + (f", {len(rejected)} rejected in review left out" if rejected else ""))
-    if cfg.gt.confidence == "learned" and error_model is None and backend.lr_sigma_px:
-        say("build-gt: the shipped error model was trained for the shipped network's weights, not these; "
-            "the left-right rule decides which disparities to trust ([gt] max_lr_px)")
     changed = differs_from_defaults(cfg.gt)
     if changed:
         say("build-gt: session.toml [gt] differs from this version's defaults: "
@@ -184,7 +172,6 @@ def build_session(
         "shards": [session.rel(p) for p in shards],
         "backproject": method,
         "stereo_model": model,
-        "mask_rule": mask_rule,
         "gt_not_default": {k: {"value": v, "default": d} for k, (v, d) in changed.items()},
         "sign_vs_exact_px": sign_method_error(
             tuple(calib["image_size"]), *[np.asarray(calib[k]) for k in ("K_left", "D_left", "R1", "P1")]

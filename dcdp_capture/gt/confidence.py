@@ -1,9 +1,4 @@
-"""Which rectified disparities to trust: a learned error model, or left-right consistency and texture.
-
-With the shipped network and ``[gt] confidence = "learned"`` (the default), a small network
-trained on that stereo network's errors gives each pixel P(error > 2 px) (gt/error_model.py); a
-disparity is trusted when that probability is at most ``[gt] max_error_prob`` and its left-right
-disagreement at most ``[gt] max_lr_px_textured`` (no rule trusts more); the soft confidence is 1 - P. Otherwise (``confidence = "lr"``, another checkpoint, SGBM) the rules below.
+"""Which rectified disparities to trust: left-right consistency first, texture where it is marginal.
 
 Occluded pixels and the left margin (no match in the right view) fail a left-right check, and so
 do most wrong matches; a weak texture (too little local contrast for a match to be distinctive)
@@ -51,23 +46,13 @@ def confident_mask(
     scale: float,
     lr_sigma_px: float | None,
     window_px: int = 7,
-    error_prob: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Soft confidence in [0, 1] and the trusted-pixel mask, both (H, W) at the stereo scale.
 
     ``rectified_left`` is the rectified left image at the stereo ``scale``; ``lr_sigma_px`` the
     backend's disagreement scale (None: its confidence is not a px disagreement, see the module doc).
     The soft confidence (stored with each sample) is the backend's, damped where texture is weak.
-    ``error_prob`` (H, W), the learned P(error > 2 px), replaces both rules when given: trusted where
-    P <= max_error_prob and the left-right disagreement is at most max_lr_px_textured.
     """
-    if error_prob is not None:
-        if error_prob.shape != backend_confidence.shape or lr_sigma_px is None:
-            raise ValueError("error_prob needs a left-right confidence (lr_sigma_px) of the same shape")
-        # the right view contradicting a pixel (an occlusion, the left margin) is never outvoted by its
-        # neighbourhood: a value there would be a guess, not a measurement
-        consistent = lr_disagreement_px(backend_confidence, lr_sigma_px, scale) <= gt.max_lr_px_textured
-        return (1.0 - error_prob).astype(np.float32), (error_prob <= gt.max_error_prob)
     gray = rectified_left if rectified_left.ndim == 2 else cv2.cvtColor(rectified_left, cv2.COLOR_RGB2GRAY)
     texture = texture_strength(gray, window_px)
     textured = texture >= gt.min_texture

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import cv2
 import numpy as np
@@ -23,11 +23,8 @@ from ..errors import SessionError
 from ..imageio import read_image, read_rgb8
 from ..session import Session
 from .backproject import depth_along_original_axis, original_to_rectified, sample_disparity
-from .confidence import confident_mask, lr_disagreement_px
+from .confidence import confident_mask
 from .resample import EDGE_STD_DISP_PX, MIN_COVERAGE, dp_grid, resample_image, resample_masked
-
-if TYPE_CHECKING:
-    from .error_model import ErrorModel  # torch is imported only where a model is used
 
 
 @dataclass
@@ -97,12 +94,8 @@ def _upsample_disparity(disp_small: np.ndarray, size: tuple[int, int], scale: fl
     return (np.where(spread <= 1.0, lin, near) / scale).astype(np.float32)
 
 
-def rectified_stereo_pair(session: Session, pair_id: str, geometry: Geometry) -> dict[str, Any]:
-    """A scene pair rectified at full resolution and at the stereo scale, with its search range.
-
-    Returns rect_left, rect_right (full), left_small, right_small (stereo scale), scale, max_disp_px
-    (at the stereo scale) and the DP views' paths; raises SessionError for a bad pair.
-    """
+def build_pair(session: Session, pair_id: str, geometry: Geometry, backend: Any, method: str) -> dict[str, Any]:
+    """All arrays of one sample plus what the report needs; raises SessionError for a bad pair."""
     cfg: SessionConfig = session.config
     paths = {side: session.find_image("scenes", side, pair_id) for side in ("left", "right")}
     dp_paths = {side: session.dp_path(pair_id, side) for side in ("left", "right")}
@@ -121,6 +114,8 @@ def rectified_stereo_pair(session: Session, pair_id: str, geometry: Geometry) ->
     rect_l = remap(left, geometry.maps["left_map1"], geometry.maps["left_map2"])
     rect_r = remap(right, geometry.maps["right_map1"], geometry.maps["right_map2"])
     rect_size = (rect_l.shape[1], rect_l.shape[0])
+
+    # stereo at the configured scale, then back to the full rectified grid
     s = stereo_scale(cfg.gt, rect_size)
     small = (max(16, round(rect_size[0] * s)), max(16, round(rect_size[1] * s)))
     if small != rect_size:
@@ -128,31 +123,11 @@ def rectified_stereo_pair(session: Session, pair_id: str, geometry: Geometry) ->
         rect_r_s = cv2.resize(rect_r, small, interpolation=cv2.INTER_AREA)
     else:
         rect_l_s, rect_r_s = rect_l, rect_r
-    return {"left": left, "rect_left": rect_l, "rect_right": rect_r, "left_small": rect_l_s, "right_small": rect_r_s,
-            "scale": s, "max_disp_px": max_disparity_px(geometry, cfg.gt.min_depth_m, s), "dp_paths": dp_paths}
-
-
-def build_pair(
-    session: Session, pair_id: str, geometry: Geometry, backend: Any, method: str, error_model: "ErrorModel | None" = None
-) -> dict[str, Any]:
-    """All arrays of one sample plus what the report needs; raises SessionError for a bad pair.
-
-    ``error_model``: the learned mask (gt/error_model.py) for this backend, or None for the
-    left-right rule.
-    """
-    cfg: SessionConfig = session.config
-    inp = rectified_stereo_pair(session, pair_id, geometry)
-    left, rect_l_s, rect_r_s, s, max_disp = (inp[k] for k in ("left", "left_small", "right_small", "scale", "max_disp_px"))
-    dp_paths, size = inp["dp_paths"], geometry.image_size
-    rect_size = (inp["rect_left"].shape[1], inp["rect_left"].shape[0])
-
-    # stereo at the configured scale, then back to the full rectified grid
+    max_disp = max_disparity_px(geometry, cfg.gt.min_depth_m, s)
     disp_small, conf_backend = backend.disparity(rect_l_s, rect_r_s, max_disp)
-    sigma = getattr(backend, "lr_sigma_px", None)
-    error_prob = None
-    if error_model is not None and sigma is not None:
-        error_prob = error_model.probability(rect_l_s, rect_r_s, disp_small, lr_disagreement_px(conf_backend, sigma, 1.0))
-    conf_small, trusted_small = confident_mask(conf_backend, rect_l_s, cfg.gt, scale=s, lr_sigma_px=sigma, error_prob=error_prob)
+    conf_small, trusted_small = confident_mask(
+        conf_backend, rect_l_s, cfg.gt, scale=s, lr_sigma_px=getattr(backend, "lr_sigma_px", None)
+    )
     disp_rect = _upsample_disparity(disp_small.astype(np.float32), rect_size, s)
     trusted = cv2.resize(trusted_small.astype(np.uint8), rect_size, interpolation=cv2.INTER_NEAREST) > 0
     conf_rect = cv2.resize(conf_small, rect_size, interpolation=cv2.INTER_NEAREST)

@@ -8,7 +8,6 @@ from dcdp_capture.gt.build import build_session, load_geometry
 from dcdp_capture.gt.pair import build_pair
 from dcdp_capture.gt.truth_eval import TruthBackend, evaluate_shards_against_truth, pair_errors_px
 from dcdp_capture.imageio import write_image
-from dcdp_capture.session import Session
 from dcdp_capture.shards import ShardReader, verify_shard
 
 
@@ -87,26 +86,3 @@ def test_new_weights_at_the_same_path_rebuild_the_pairs(truth_session, tmp_path)
     torch.manual_seed(1)
     save_checkpoint(ckpt, create_model("dcdp-stereo-xs"))
     assert build_session(truth_session, model=str(ckpt))["rebuilt_now"] == 2
-
-
-def test_the_shipped_network_builds_with_its_learned_mask(truth_session):
-    """Default [gt] confidence = learned: the shipped error model decides; "lr" switches back (and rebuilds)."""
-    import dataclasses
-
-    import torch
-
-    from dcdp_capture.config import dump_toml
-
-    torch.set_num_threads(1)
-    said: list[str] = []
-    learned = build_session(truth_session, model="shipped", progress=said.append)
-    assert learned["mask_rule"] == "learned error model" and "mask: learned error model" in said[0]
-    scores = evaluate_shards_against_truth(truth_session, [truth_session.root / p for p in learned["shards"]])
-    cfg = truth_session.config
-    truth_session.config_path.write_text(dump_toml(dataclasses.replace(cfg, gt=dataclasses.replace(cfg.gt, confidence="lr"))))
-    lr = build_session(Session(truth_session.root), model="shipped")
-    assert lr["mask_rule"] == "left-right rule" and lr["rebuilt_now"] == 2
-    lr_scores = evaluate_shards_against_truth(truth_session, [truth_session.root / p for p in lr["shards"]])
-    # the simulator's truth: both rules keep most pixels, and the learned one errs less in what it keeps
-    assert scores["kept_pct"] > 80 and lr_scores["kept_pct"] > 80
-    assert scores["bad2_pct"] < lr_scores["bad2_pct"]
