@@ -89,10 +89,19 @@ class GtConfig:
         3.0, "stereo image size (megapixels) up to which stereo_scale is raised, at most to 1; 0 = never", min=0.0
     )
     stereo_model: str = _opt("shipped", "disparity backend: shipped (bundled network), sgbm, or a checkpoint path")
+    flip_check: bool = _opt(
+        True, "network: one more pass on the pair upside down; mean disparity, their disagreement counted like the left-right one"
+    )
+    row_align: bool = _opt(True, "measure each pair's residual vertical offset and resample the right view's columns to remove it")
+    row_align_min_px: float = _opt(
+        0.5, "row_align: only when the fitted offset's RMS reaches this (full-res px; below, resampling costs as much)", min=0.0
+    )
     min_depth_m: float = _opt(0.25, "nearest depth to expect; sets the disparity search range", min_excl=0.0)
-    max_lr_px: float = _opt(2.0, "network: left-right disagreement (full-res px) trusted anywhere", min_excl=0.0)
+    max_lr_px: float = _opt(
+        3.0, "network: disagreement (full-res px; left-right, and upside-down with flip_check) trusted anywhere", min_excl=0.0
+    )
     max_lr_px_textured: float = _opt(
-        3.0, "network: larger left-right disagreement (full-res px) trusted where the texture reaches min_texture", min_excl=0.0
+        6.0, "network: larger disagreement (full-res px) trusted where the texture reaches min_texture", min_excl=0.0
     )
     min_confidence: float = _opt(0.5, "sgbm: the WLS filter's left-right confidence a disparity needs", min=0.0, max=1.0)
     min_texture: float = _opt(

@@ -86,8 +86,13 @@ def with_current_gt_defaults(session: Session) -> Session:
     return session
 
 
-def sim_session(cache: Path, name: str, size: tuple[int, int], pairs: int, views: int, seed: int, k1: float) -> Session:
-    """A cached simulated session (rendered once), calibrated with the real calibrate stage."""
+def sim_session(cache: Path, name: str, size: tuple[int, int], pairs: int, views: int, seed: int, k1: float,
+                misalign_px: float = 0.0) -> Session:
+    """A cached simulated session (rendered once), calibrated with the real calibrate stage.
+
+    ``misalign_px``: the scene pairs' right camera pitched after calibration by that many px
+    (SimRigConfig.scene_misalign_px: rows off by about that much after rectification).
+    """
     from dcdp_capture.sim import SimRigConfig, simulate_session
 
     root = cache / name
@@ -97,7 +102,7 @@ def sim_session(cache: Path, name: str, size: tuple[int, int], pairs: int, views
             shutil.rmtree(root)
         session = Session.create(root, SessionConfig(board=BOARD, gt=GtConfig(stereo_model="sgbm")))
         t0 = time.perf_counter()
-        simulate_session(session, pairs=pairs, calib_views=views, rig_config=SimRigConfig(size=size, seed=seed, k1=k1), workers=2)
+        simulate_session(session, pairs=pairs, calib_views=views, rig_config=SimRigConfig(size=size, seed=seed, k1=k1, scene_misalign_px=misalign_px), workers=2)
         say(f"bench: rendered {name} in {time.perf_counter() - t0:.0f} s")
     session = Session(root)
     calibrate_session(session, report=False)  # skipped when already done for these inputs

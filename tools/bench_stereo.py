@@ -14,7 +14,7 @@ Metrics: EPE (px), bad-1, bad-2 (% of pixels with error > 1 / 2 px), over every 
 ground truth ("dense": the methods must answer everywhere) and over non-occluded pixels.
 
     python tools/bench_stereo.py --model RUN/model.pt [--model ...] [--count 4] [--shift 2]
-        [--speed] [--threads 2] [--json out.json]
+        [--row-align] [--speed] [--threads 2] [--json out.json]
 """
 
 from __future__ import annotations
@@ -64,13 +64,27 @@ def shift_vertically(img: np.ndarray, px: float) -> np.ndarray:
     return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
-def run_methods(methods, samples, shifts):
+def _shift_label(shift) -> str:
+    return f"{shift:g}" if isinstance(shift, (int, float)) else str(shift)
+
+
+def run_methods(methods, samples, shifts, row_align: bool = False):
+    """Every method on every sample at every shift; with ``row_align`` each shifted pair once more
+    after build-gt's row alignment (gt/row_align.py), reported as shift "P+aligned"."""
+    from dcdp_capture.gt.row_align import align_right_rows, measure_row_offset
     from dcdp_capture.stereo.metrics import disparity_errors
 
     rows = []
+    conditions = [(shift, False) for shift in shifts] + [(shift, True) for shift in shifts if row_align and shift]
     for s in samples:
-        for shift in shifts:
+        for shift, aligned in conditions:
             right = shift_vertically(s["right"], shift)
+            if aligned:
+                offset = measure_row_offset(s["left"], right, min_rms_px=0.5, scale=1.0)
+                right = align_right_rows(right, offset)
+                shift = f"{shift:g}+aligned"
+                print(f"  {s['name']:<12} row offset {offset.coef[0]:+.2f} px ({offset.n_matches} matches, "
+                      f"applied {offset.applied})", file=sys.stderr)
             for name, backend in methods:
                 t0 = time.perf_counter()
                 disp, _ = backend.disparity(s["left"], right, s["max_disp"])
@@ -82,7 +96,7 @@ def run_methods(methods, samples, shifts):
                 rows.append({"data": s["name"], "shift_px": shift, "method": name, "s_per_mpx": dt / (h * w / 1e6),
                              **{f"dense_{k}": v for k, v in dense.items() if k != "n_px"},
                              **{f"nonocc_{k}": v for k, v in nonocc.items() if k != "n_px"}})
-                print(f"  {s['name']:<12} shift {shift:g}  {name:<28} dense bad2 {dense['bad2_pct']:6.2f}%  "
+                print(f"  {s['name']:<12} shift {_shift_label(shift)}  {name:<28} dense bad2 {dense['bad2_pct']:6.2f}%  "
                       f"EPE {dense['epe_px']:6.2f}  ({dt:.1f} s)", file=sys.stderr)
     return rows
 
@@ -105,13 +119,13 @@ def markdown(summary):
     head = "| data | n | shift px | method | dense EPE | dense bad-1 % | dense bad-2 % | nonocc EPE | nonocc bad-2 % | s/MP |"
     lines = [head, "|" + "---|" * 10]
     for r in summary:
-        lines.append(f"| {r['data']} | {r['n']} | {r['shift_px']:g} | {r['method']} | {r['dense_epe_px']:.2f} | "
+        lines.append(f"| {r['data']} | {r['n']} | {_shift_label(r['shift_px'])} | {r['method']} | {r['dense_epe_px']:.2f} | "
                      f"{r['dense_bad1_pct']:.1f} | {r['dense_bad2_pct']:.1f} | {r['nonocc_epe_px']:.2f} | "
                      f"{r['nonocc_bad2_pct']:.1f} | {r['s_per_mpx']:.2f} |")
     return "\n".join(lines)
 
 
-def speed_child(model: str, size: tuple[int, int], threads: int, confidence: bool) -> None:
+def speed_child(model: str, size: tuple[int, int], threads: int, confidence: bool, flip_check: bool = False) -> None:
     """Run one network or SGBM at ``size`` in this (fresh) process; print seconds and peak RSS as JSON."""
     import cv2
     import torch
@@ -132,10 +146,10 @@ def speed_child(model: str, size: tuple[int, int], threads: int, confidence: boo
         from dcdp_capture.stereo.checkpoint import load_model
         from dcdp_capture.stereo.infer import predict
 
-        disp, _ = predict(load_model(model), left, right, max_disp, confidence=confidence)
+        disp, _ = predict(load_model(model), left, right, max_disp, confidence=confidence, flip_check=flip_check)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2  # ru_maxrss is in KiB on Linux
-    print(json.dumps({"model": model, "size": list(size), "threads": threads, "confidence": confidence,
+    print(json.dumps({"model": model, "size": list(size), "threads": threads, "confidence": confidence, "flip_check": flip_check,
                       "max_disp": max_disp, "wall_s": wall, "cpu_s": cpu, "peak_rss_gb": peak_gb,
                       "rss_before_gb": rss0 / 1024**2, "finite": bool(np.isfinite(disp).all())}))
 
@@ -143,9 +157,11 @@ def speed_child(model: str, size: tuple[int, int], threads: int, confidence: boo
 def speed(models, size, threads):
     results = []
     for model in models:
-        for conf in ((False, True) if model not in ("sgbm", "sgbm-raw") else (False,)):
+        # a network: disparity only, + left-right confidence, + the upside-down pass (what build-gt runs)
+        runs = ((False, False), (True, False), (True, True)) if model not in ("sgbm", "sgbm-raw") else ((False, False),)
+        for conf, flip in runs:
             cmd = [sys.executable, __file__, "--speed-child", model, "--size", f"{size[0]}x{size[1]}",
-                   "--threads", str(threads)] + (["--confidence"] if conf else [])
+                   "--threads", str(threads)] + (["--confidence"] if conf else []) + (["--flip-check"] if flip else [])
             env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
             out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True).stdout
             results.append(json.loads(out.strip().splitlines()[-1]))
@@ -163,16 +179,18 @@ def main() -> None:
     ap.add_argument("--count", type=int, default=4, help="procedural pairs per family")
     ap.add_argument("--synth-size", default="512x384")
     ap.add_argument("--shift", type=float, default=2.0, help="vertical shift of the right view (px) for the second run")
+    ap.add_argument("--row-align", action="store_true", help="also run the shifted pairs after build-gt's row alignment")
     ap.add_argument("--speed", action="store_true", help="also time 2000x1500 in fresh processes (peak memory)")
     ap.add_argument("--size", default="2000x1500")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--json", default=None, help="write all results here")
     ap.add_argument("--speed-child", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--confidence", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--flip-check", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
     size = tuple(int(v) for v in a.size.split("x"))
     if a.speed_child:
-        speed_child(a.speed_child, size, a.threads, a.confidence)
+        speed_child(a.speed_child, size, a.threads, a.confidence, a.flip_check)
         return
     import cv2
     import torch
@@ -184,7 +202,7 @@ def main() -> None:
     methods = ([] if a.no_sgbm else [("sgbm+wls", get_backend("sgbm"))]) + [(m, get_backend(m)) for m in a.model]
     syn = tuple(int(v) for v in a.synth_size.split("x"))
     samples = [load_motorcycle()] + [load_synth(f, k, syn) for f in a.families.split(",") if f for k in range(a.count)]
-    rows = run_methods(methods, samples, [0.0, a.shift])
+    rows = run_methods(methods, samples, [0.0, a.shift], row_align=a.row_align)
     summary = summarise(rows)
     result = {"command": " ".join(sys.argv), "threads": a.threads, "summary": summary, "rows": rows}
     if a.speed:
@@ -192,7 +210,7 @@ def main() -> None:
     print(markdown(summary))
     for r in result.get("speed", []):
         print(f"\n{r['model']} at {r['size'][0]}x{r['size'][1]}, {r['threads']} threads, confidence={r['confidence']}: "
-              f"{r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU, peak RSS {r['peak_rss_gb']:.2f} GB", end="")
+              f"flip_check={r.get('flip_check', False)}: {r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU, peak RSS {r['peak_rss_gb']:.2f} GB", end="")
     print()
     if a.json:
         from dcdp_capture.fsutil import atomic_write_json

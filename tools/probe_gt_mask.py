@@ -20,7 +20,7 @@ Stereo outputs are cached (``--cache``) per pair, backend and stereo scale, so v
 cost seconds. Renders are shared with tools/bench_build_gt.py (same cache folder and names).
 
     .venv/bin/python tools/probe_gt_mask.py --seed 1 [--pairs 6] [--model shipped|sgbm|truth|CKPT]
-        [--set stereo_max_mpx=0 --set max_lr_px=1.5 ...] [--json OUT]
+        [--misalign-px P] [--set stereo_max_mpx=0 --set max_lr_px=1.5 ...] [--json OUT]
 """
 
 from __future__ import annotations
@@ -81,7 +81,13 @@ class TrustAll:
 def with_gt(session: Session, overrides: dict[str, str]) -> Session:
     """The session with [gt] keys overridden in memory (session.toml is not touched)."""
     gt = session.config.gt
-    typed = {k: type(getattr(gt, k))(v) for k, v in overrides.items()}
+
+    def cast(k: str, v: str):  # bool("false") is True
+        if isinstance(getattr(gt, k), bool):
+            return v.lower() in ("1", "true", "yes")
+        return type(getattr(gt, k))(v)
+
+    typed = {k: cast(k, v) for k, v in overrides.items()}
     config = dataclasses.replace(session.config, gt=dataclasses.replace(gt, **typed))
 
     class Overridden(type(session)):
@@ -101,7 +107,7 @@ def probe(session: Session, model: str, cache: Path, pairs: int | None) -> dict:
     if model != "truth":  # one backend for every pair (loading and hashing the weights once)
         from dcdp_capture.stereo.backends import get_backend
 
-        stereo = get_backend(model)  # cached under its identity (a network's weights hash), not its file name
+        stereo = get_backend(model, flip_check=session.config.gt.flip_check)  # cached under its identity, not its file name
         tag = f"{session.root.name}_{hashlib.sha256(stereo.identity.encode()).hexdigest()[:12]}"
         cached = CachedBackend(stereo, cache / "stereo", tag)
     for pid in session.complete_pairs("scenes")[:pairs]:
@@ -147,6 +153,7 @@ def main() -> int:
     ap.add_argument("--pairs", type=int, default=6)
     ap.add_argument("--views", type=int, default=16)
     ap.add_argument("--model", default="shipped")
+    ap.add_argument("--misalign-px", type=float, default=0.0, help="scene pairs' rows off by this after calibration")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a [gt] key")
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "dcdp_bench_build_gt")
     ap.add_argument("--json", type=Path)
@@ -156,8 +163,8 @@ def main() -> int:
 
     torch.set_num_threads(1)
     size = tuple(int(v) for v in args.size.lower().split("x"))
-    session = sim_session(args.cache, f"acc_{size[0]}x{size[1]}_p{args.pairs}_v{args.views}_s{args.seed}", size,
-                          args.pairs, args.views, args.seed, 0.05)
+    name = f"acc_{size[0]}x{size[1]}_p{args.pairs}_v{args.views}_s{args.seed}" + (f"_m{args.misalign_px:g}" if args.misalign_px else "")
+    session = sim_session(args.cache, name, size, args.pairs, args.views, args.seed, 0.05, args.misalign_px)
     session = with_gt(session, dict(kv.split("=", 1) for kv in args.set))
     out = {"session": session.root.name, "model": args.model, "gt": dataclasses.asdict(session.config.gt),
            **probe(session, args.model, args.cache, args.pairs)}

@@ -81,22 +81,36 @@ def pair_residual(pair_id: str, left_rect: np.ndarray, right_rect: np.ndarray, s
     )
 
 
+def fit_dy_field(pts: np.ndarray, dy: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Least-squares coefficients (a, b, c) of dy ≈ a + b·(x/w − ½) + c·(y/h − ½) over (M, 2) points.
+
+    A shifted rig shows as an offset (a), a roll as a slope along x (b), a focal-length
+    mismatch as a slope along y (c); normalised coordinates keep the system well conditioned.
+    """
+    w, h = size
+    A = np.column_stack([np.ones_like(dy), pts[:, 0] / w - 0.5, pts[:, 1] / h - 0.5])
+    coef, *_ = np.linalg.lstsq(A, dy, rcond=None)
+    return coef
+
+
+def dy_field(coef: np.ndarray, xs: np.ndarray, ys: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """The fitted field of :func:`fit_dy_field` at pixel positions (xs, ys) (broadcast)."""
+    w, h = size
+    return coef[0] + coef[1] * (xs / w - 0.5) + coef[2] * (ys / h - 0.5)
+
+
 def systematic_dy(pts: np.ndarray, dy: np.ndarray, size: tuple[int, int]) -> float:
     """RMS over the image of the affine field dy ≈ a + b·x + c·y fitted to the matches.
 
-    A shifted rig shows as an offset (a), a roll as a slope along x (b), a focal-length
-    mismatch as a slope along y (c); the per-match localisation noise averages out of the fit,
-    so this, not the raw RMS, says whether the rows are misaligned. Evaluated on a grid over
-    the whole image so that where the features happen to lie does not matter.
+    The per-match localisation noise averages out of the fit, so this, not the raw RMS, says
+    whether the rows are misaligned. Evaluated on a grid over the whole image so that where the
+    features happen to lie does not matter.
     """
     w, h = size
     if dy.size < 6:
         return float(np.sqrt(np.mean(dy**2)))
-    # normalised coordinates keep the least-squares system well conditioned
-    A = np.column_stack([np.ones_like(dy), pts[:, 0] / w - 0.5, pts[:, 1] / h - 0.5])
-    coef, *_ = np.linalg.lstsq(A, dy, rcond=None)
-    gx, gy = np.meshgrid(np.linspace(-0.5, 0.5, 9), np.linspace(-0.5, 0.5, 9))
-    field = coef[0] + coef[1] * gx + coef[2] * gy
+    gx, gy = np.meshgrid(np.linspace(0, w, 9), np.linspace(0, h, 9))
+    field = dy_field(fit_dy_field(pts, dy, size), gx, gy, size)
     return float(np.sqrt(np.mean(field**2)))
 
 

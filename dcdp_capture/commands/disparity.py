@@ -21,12 +21,14 @@ from .options import emit_json, force_option, json_option, parse_iters, progress
 @click.option("--device", default="cpu", show_default=True, help="torch device for the network (cpu, cuda, ...).")
 @click.option("--iters", default=None, metavar="N8,N4[,N2]",
               help="Network only: refinement steps at 1/8, 1/4 and 1/2 (default: the checkpoint's, 8,4,3 shipped; N2 = 0 skips the 1/2 level).")
+@click.option("--flip-check", is_flag=True,
+              help="Network only: one more pass on the pair upside down; mean disparity, and their disagreement counts in the confidence.")
 @click.option("--png", "png", type=click.Path(dir_okay=False, path_type=Path), help="Also write a colour PNG of the disparity.")
 @click.option("--confidence", "conf_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Also write the left-right confidence (.npy, float32 in [0, 1]).")
 @force_option
 @json_option
-def disparity(left, right, out, model, max_disp, device, iters, png, conf_path, force, as_json):
+def disparity(left, right, out, model, max_disp, device, iters, flip_check, png, conf_path, force, as_json):
     """Dense disparity of the rectified pair LEFT RIGHT (left is the reference)."""
     import numpy as np
 
@@ -40,7 +42,9 @@ def disparity(left, right, out, model, max_disp, device, iters, png, conf_path, 
         progress(f"{out} exists; skipped (use --force to redo)")
         return
     left_img, right_img = read_image(left), read_image(right)
-    backend = get_backend(model, device=device, iters=parse_iters(iters) if iters else None)
+    if flip_check and model in ("sgbm", "sgbm-raw"):
+        raise click.UsageError("--flip-check applies to the network, not to SGBM.")
+    backend = get_backend(model, device=device, iters=parse_iters(iters) if iters else None, flip_check=flip_check)
     t0 = time.time()
     disp, conf = backend.disparity(left_img, right_img, max_disp)
     seconds = time.time() - t0
@@ -54,7 +58,7 @@ def disparity(left, right, out, model, max_disp, device, iters, png, conf_path, 
     h, w = disp.shape
     steps = getattr(backend, "iters", None)  # None: the checkpoint's own counts (and for SGBM)
     info = {"out": str(out), "model": backend.name, "size": [w, h], "max_disp": max_disp,
-            "iters": list(steps) if steps else None, "seconds": round(seconds, 3),
+            "iters": list(steps) if steps else None, "flip_check": flip_check, "seconds": round(seconds, 3),
             "disp_min_px": float(disp.min()), "disp_max_px": float(disp.max()),
             "mean_confidence": float(conf.mean()) if conf is not None else None}
     atomic_write_json(out.with_name(out.name + ".json"),

@@ -94,7 +94,8 @@ def _init_worker(root: str, model: str, device: str) -> None:
 
     torch.set_num_threads(1)
     session = Session(Path(root))
-    _WORKER.update(session=session, geometry=load_geometry(session), backend=get_backend(model, device))
+    backend = get_backend(model, device, flip_check=session.config.gt.flip_check)
+    _WORKER.update(session=session, geometry=load_geometry(session), backend=backend)
 
 
 def _process(pair_id: str, method: str, key: str) -> dict[str, Any]:
@@ -105,8 +106,10 @@ def _process(pair_id: str, method: str, key: str) -> dict[str, Any]:
         return {"pair_id": pair_id, "error": str(exc)}
     entry = session.manifest().pairs("scenes").get(pair_id, {})
     meta = {k: entry[k] for k in ("focus_m", "sync_offset_ms", "captured", "source", "flags", "exif") if k in entry}
+    if result["row_offset"] is not None:
+        meta["row_offset"] = result["row_offset"]  # what row alignment measured and did (goes into the shard)
     _save_pair(_pair_path(session, pair_id), key, result, meta)
-    return {"pair_id": pair_id, "valid_fraction": result["valid_fraction"]}
+    return {"pair_id": pair_id, "valid_fraction": result["valid_fraction"], "row_offset": result["row_offset"]}
 
 
 def build_session(
@@ -129,7 +132,7 @@ def build_session(
         raise SessionError(f"{session.out_dir / 'maps_full.npz'} is missing; run `dcdp calibrate {session.root}` first.")
     from ..stereo.backends import get_backend
 
-    identity = get_backend(model, device).identity  # e.g. no shipped weights: one sentence, before any work
+    identity = get_backend(model, device, flip_check=cfg.gt.flip_check).identity  # e.g. no shipped weights: one sentence, first
     rejected = rejected_pairs(session)  # `dcdp annotate` rejections: left out of the shards, files kept
     ids = [pid for pid in session.complete_pairs("scenes") if pid not in rejected]
     inventory = session.inventory()
@@ -194,7 +197,9 @@ def _collect(results, total: int, failures: dict[str, str], say: Say) -> None:
             failures[res["pair_id"]] = res["error"]
             say(f"  [{n}/{total}] pair {res['pair_id']} skipped: {res['error']}")
         else:
-            say(f"  [{n}/{total}] pair {res['pair_id']}: {100 * res['valid_fraction']:.1f}% of pixels with ground truth")
+            ro = res.get("row_offset") or {}
+            aligned = f", rows aligned (offset RMS {ro['row_offset_rms_px']:.2f} px)" if ro.get("row_offset_applied") else ""
+            say(f"  [{n}/{total}] pair {res['pair_id']}: {100 * res['valid_fraction']:.1f}% of pixels with ground truth{aligned}")
 
 
 def _shard_attrs(session: Session, first: Path, method: str, model: str, pair_keys: dict[str, str]) -> dict[str, Any]:

@@ -1,11 +1,12 @@
 """One scene pair's ground truth: rectify, stereo, confidence, back-project, crop, resample.
 
 Data flow (DESIGN.md, "The pipeline"): the two RGB images are rectified with the session's maps;
-the disparity backend runs at the stereo scale (:func:`stereo_scale`); its disparity is upsampled
-to the full rectified grid; trusted pixels are kept (left-right check, texture: gt/confidence.py);
-each pixel of the ORIGINAL left image looks up its rectified disparity (exact or sign
-back-projection) and gets its depth along the original optical axis; RGB and depth are brought
-onto the cropped DP grid (gt/resample.py). The DP views themselves are never warped: only cropped.
+a residual vertical offset of the pair is measured and taken out of the right view's columns
+(gt/row_align.py, ``[gt] row_align``); the disparity backend runs at the stereo scale
+(:func:`stereo_scale`); its disparity is upsampled to the full rectified grid; trusted pixels are
+kept (left-right check, texture: gt/confidence.py); each pixel of the ORIGINAL left image looks up
+its rectified disparity (exact or sign back-projection) and gets its depth along the original
+optical axis; RGB and depth are brought onto the cropped DP grid (gt/resample.py). The DP views themselves are never warped: only cropped.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from ..session import Session
 from .backproject import depth_along_original_axis, original_to_rectified, sample_disparity
 from .confidence import confident_mask
 from .resample import EDGE_STD_DISP_PX, MIN_COVERAGE, dp_grid, resample_image, resample_masked
+from .row_align import align_right_rows, measure_row_offset
 
 
 @dataclass
@@ -114,6 +116,10 @@ def build_pair(session: Session, pair_id: str, geometry: Geometry, backend: Any,
     rect_l = remap(left, geometry.maps["left_map1"], geometry.maps["left_map2"])
     rect_r = remap(right, geometry.maps["right_map1"], geometry.maps["right_map2"])
     rect_size = (rect_l.shape[1], rect_l.shape[0])
+    row_offset = None
+    if cfg.gt.row_align:  # the rows a rig leaves misaligned, taken out before stereo (gt/row_align.py)
+        row_offset = measure_row_offset(rect_l, rect_r, cfg.gt.row_align_min_px, scale=cfg.calibration.residual_scale)
+        rect_r = align_right_rows(rect_r, row_offset)
 
     # stereo at the configured scale, then back to the full rectified grid
     s = stereo_scale(cfg.gt, rect_size)
@@ -176,6 +182,7 @@ def build_pair(session: Session, pair_id: str, geometry: Geometry, backend: Any,
         "stereo_scale": s,
         "valid_fraction": float(mask.mean()),
         "trusted_fraction_rect": float(trusted.mean()),
+        "row_offset": row_offset.as_dict() if row_offset else None,
     }
 
 

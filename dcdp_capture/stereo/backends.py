@@ -58,6 +58,7 @@ class NetworkBackend:
     device: str = "cpu"
     strip_pixels: float = 4e6
     iters: tuple[int, ...] | None = None  # (N8, N4[, N2]) refinement steps; None: the checkpoint's config
+    flip_check: bool = False  # a third pass on the upside-down pair (infer.predict): mean disparity, stricter confidence
     name: str = field(init=False)
     lr_sigma_px: float = field(default=1.0, init=False)  # confidence = exp(-|dL - dR| / lr_sigma_px); set from infer
 
@@ -76,21 +77,24 @@ class NetworkBackend:
         from ..fsutil import sha256_file
 
         steps = "" if self.iters is None else ":iters" + ",".join(map(str, self.iters))
-        return f"{self.model.cfg.name}:sha256:{sha256_file(self.path)}{steps}"
+        return f"{self.model.cfg.name}:sha256:{sha256_file(self.path)}{steps}" + (":flip" if self.flip_check else "")
 
     def disparity(self, left: np.ndarray, right: np.ndarray, max_disp: int = 256) -> tuple[np.ndarray, np.ndarray]:
         from .infer import predict
 
         _check_pair(left, right)
         disp, conf = predict(self.model, left, right, max_disp, device=self.device, strip_pixels=self.strip_pixels,
-                             iters=self.iters)
+                             iters=self.iters, flip_check=self.flip_check)
         return disp, conf
 
 
-def get_backend(model: str = "shipped", device: str = "cpu", iters: tuple[int, ...] | None = None) -> SgbmBackend | NetworkBackend:
+def get_backend(
+    model: str = "shipped", device: str = "cpu", iters: tuple[int, ...] | None = None, flip_check: bool = False
+) -> SgbmBackend | NetworkBackend:
     """``sgbm`` (SGBM + WLS), ``sgbm-raw`` (no WLS), ``shipped`` (bundled weights) or a checkpoint path.
 
     ``iters`` (N8, N4[, N2]): a network's refinement steps per level (None: its checkpoint's).
+    ``flip_check``: a network's third, upside-down pass (infer.predict); SGBM ignores it.
     """
     if iters is not None and model in ("sgbm", "sgbm-raw"):
         raise DcdpError(f"refinement steps (--iters) apply to the network, not to '{model}'.")
@@ -105,5 +109,5 @@ def get_backend(model: str = "shipped", device: str = "cpu", iters: tuple[int, .
                 "no trained stereo weights are bundled with this dcdp yet; use --model sgbm or a checkpoint PATH "
                 "(train one with `dcdp stereo train`)."
             )
-        return NetworkBackend(path, device, iters=iters)
-    return NetworkBackend(Path(model), device, iters=iters)
+        return NetworkBackend(path, device, iters=iters, flip_check=flip_check)
+    return NetworkBackend(Path(model), device, iters=iters, flip_check=flip_check)

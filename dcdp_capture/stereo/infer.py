@@ -119,23 +119,36 @@ def predict(
     confidence: bool = True,
     strip_pixels: float = 4e6,
     iters: tuple[int, ...] | None = None,
+    flip_check: bool = False,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Disparity of a rectified pair with the network.
 
     left, right: (H, W[, 3]) images of the same size (uint8, uint16 or float in [0, 1]).
     Returns (disparity (H, W) float32 >= 0, dense and finite; confidence (H, W) float32 in
     [0, 1] from a second, mirrored right-referenced pass, or None without ``confidence``).
+
+    ``flip_check``: one more pass on the pair turned upside down (rows reversed: the same stereo
+    problem, other receptive fields); the disparity is the mean of the two, and the confidence
+    counts the larger of the left-right and the two passes' disagreements: exp(-max(Δ_lr, Δ_flip) / σ).
     """
     model = model.to(device).eval()
     max_disp = int(max_disp or model.cfg.max_disp)
     lt, rt = to_tensor(left).to(device), to_tensor(right).to(device)
     disp = predict_tensor(model, lt, rt, max_disp, strip_pixels=strip_pixels, iters=iters)
     disp_np = _clean(disp, max_disp)
+    flipped = None
+    if flip_check:
+        up = predict_tensor(model, lt.flip(-2), rt.flip(-2), max_disp, strip_pixels=strip_pixels, iters=iters).flip(-2)
+        flipped = _clean(up, max_disp)
     conf = None
     if confidence:
         # the right view's disparity is the left-referenced problem of the mirrored pair
         dr = predict_tensor(model, rt.flip(-1), lt.flip(-1), max_disp, strip_pixels=strip_pixels, iters=iters).flip(-1)
         conf = lr_confidence(disp_np, _clean(dr, max_disp))
+        if flipped is not None:
+            conf = np.minimum(conf, np.exp(-np.abs(disp_np - flipped) / LR_SIGMA_PX)).astype(np.float32)
+    if flipped is not None:
+        disp_np = ((disp_np + flipped) / 2).astype(np.float32)
     return disp_np, conf
 
 

@@ -8,6 +8,7 @@ from dcdp_capture.gt.build import build_session, load_geometry
 from dcdp_capture.gt.pair import build_pair
 from dcdp_capture.gt.truth_eval import TruthBackend, evaluate_shards_against_truth, pair_errors_px
 from dcdp_capture.imageio import write_image
+from dcdp_capture.session import Session
 from dcdp_capture.shards import ShardReader, verify_shard
 
 
@@ -86,3 +87,29 @@ def test_new_weights_at_the_same_path_rebuild_the_pairs(truth_session, tmp_path)
     torch.manual_seed(1)
     save_checkpoint(ckpt, create_model("dcdp-stereo-xs"))
     assert build_session(truth_session, model=str(ckpt))["rebuilt_now"] == 2
+
+
+def test_row_alignment_rescues_sgbm_on_a_misaligned_rig(tmp_path):
+    """Scene pairs shot after the rig moved (rows 2 px off): SGBM's ground truth is right again with
+    [gt] row_align (the default), and the shards record what was measured."""
+    import dataclasses
+
+    from dcdp_capture.calib.accuracy import write_true_calibration
+    from dcdp_capture.config import BoardConfig, GtConfig, SessionConfig, dump_toml
+    from dcdp_capture.sim import SimRigConfig, simulate_session
+
+    session = Session.create(tmp_path / "moved", SessionConfig(board=BoardConfig(cols=9, rows=6, square_mm=25.0),
+                                                               gt=GtConfig(stereo_model="sgbm")))
+    simulate_session(session, pairs=2, calib_views=0, rig_config=SimRigConfig(size=(640, 480), seed=3, k1=0.05, scene_misalign_px=2.0))
+    write_true_calibration(session)  # the rig as calibrated, before it moved
+    aligned = build_session(session, model="sgbm")
+    on = evaluate_shards_against_truth(session, [session.root / p for p in aligned["shards"]])
+    with ShardReader(session.root / aligned["shards"][0]) as r:
+        offsets = [r.meta(i)["row_offset"] for i in range(len(r))]
+    assert all(o["row_offset_applied"] and abs(abs(o["row_offset_px"]) - 2.0) < 0.5 for o in offsets)
+    cfg = session.config
+    session.config_path.write_text(dump_toml(dataclasses.replace(cfg, gt=dataclasses.replace(cfg.gt, row_align=False))))
+    plain = build_session(Session(session.root), model="sgbm")
+    off = evaluate_shards_against_truth(session, [session.root / p for p in plain["shards"]])
+    assert plain["rebuilt_now"] == 2
+    assert on["bad2_pct"] < 0.6 * off["bad2_pct"] and on["kept_pct"] > off["kept_pct"]

@@ -77,6 +77,20 @@ def test_disparity_iters_reach_the_network(tmp_path, run_cli):
     assert res.exit_code == 2 and "two or three counts" in res.output
 
 
+def test_disparity_flip_check_reaches_the_network(tmp_path, run_cli):
+    from dcdp_capture.stereo.backends import get_backend
+    from dcdp_capture.stereo.infer import predict
+
+    left, right = _pair_files(tmp_path)
+    res = run_cli("disparity", left, right, "--out", tmp_path / "f.npy", "--max-disp", 48, "--flip-check", "--json")
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["flip_check"] is True
+    expected, _ = predict(get_backend("shipped").model, read_image(left), read_image(right), 48, flip_check=True)
+    np.testing.assert_array_equal(np.load(tmp_path / "f.npy"), expected)
+    res = run_cli("disparity", left, right, "--out", tmp_path / "s.npy", "--model", "sgbm", "--flip-check")
+    assert res.exit_code == 2 and "applies to the network" in res.output
+
+
 def test_disparity_user_errors(tmp_path, run_cli):
     left, right = _pair_files(tmp_path)
     res = run_cli("disparity", tmp_path / "missing.png", right, "--out", tmp_path / "x.npy", "--model", "sgbm")

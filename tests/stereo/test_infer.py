@@ -47,3 +47,25 @@ def test_lr_confidence_of_consistent_and_inconsistent_maps():
     assert (conf[:, 4:] == 1).all() and (conf[:, :4] == 0).all()  # x - d < 0 is not seen by the right view
     bad = lr_confidence(dl, dl + 3.0)
     assert np.allclose(bad[:, 4:], np.exp(-3.0))
+
+
+def test_flip_check_averages_the_upside_down_pass_and_tightens_the_confidence():
+    """On the shipped network and a real pair: the mean of the plain and the upside-down pass, and a
+    confidence that also counts their disagreement (so never above the left-right one)."""
+    from skimage.data import stereo_motorcycle
+
+    from dcdp_capture.stereo.backends import get_backend
+    from dcdp_capture.stereo.infer import LR_SIGMA_PX
+
+    torch.set_num_threads(1)
+    left, right, _ = stereo_motorcycle()
+    left, right = left[200:296, 300:460], right[200:296, 300:460]  # a small crop keeps the test fast
+    plain = get_backend("shipped")
+    flip = get_backend("shipped", flip_check=True)
+    assert flip.identity == plain.identity + ":flip"  # build-gt rebuilds when the setting changes
+    d0, c0 = plain.disparity(left, right, 64)
+    du, _ = plain.disparity(left[::-1].copy(), right[::-1].copy(), 64)
+    d, c = flip.disparity(left, right, 64)
+    np.testing.assert_allclose(d, (d0 + du[::-1]) / 2, atol=1e-4)
+    np.testing.assert_allclose(c, np.minimum(c0, np.exp(-np.abs(d0 - du[::-1]) / LR_SIGMA_PX)), atol=1e-5)
+    assert (c <= c0 + 1e-6).all() and (c < c0 - 1e-3).any()
