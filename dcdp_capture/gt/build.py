@@ -132,7 +132,9 @@ def build_session(
         raise SessionError(f"{session.out_dir / 'maps_full.npz'} is missing; run `dcdp calibrate {session.root}` first.")
     from ..stereo.backends import get_backend
 
-    identity = get_backend(model, device, flip_check=cfg.gt.flip_check).identity  # e.g. no shipped weights: one sentence, first
+    backend = get_backend(model, device, flip_check=cfg.gt.flip_check)  # e.g. no shipped weights: one sentence, first
+    identity = backend.identity
+    flip = bool(getattr(backend, "flip_check", False))  # SGBM has none
     rejected = rejected_pairs(session)  # `dcdp annotate` rejections: left out of the shards, files kept
     ids = [pid for pid in session.complete_pairs("scenes") if pid not in rejected]
     inventory = session.inventory()
@@ -145,7 +147,8 @@ def build_session(
         keys[pid] = pair_key(session, pid, method, identity)
         if force or _stored_key(_pair_path(session, pid)) != keys[pid]:
             todo.append(pid)
-    say(f"build-gt: {len(ids)} scene pairs, {len(ids) - len(todo)} already built, backend {model}, back-projection {method}"
+    say(f"build-gt: {len(ids)} scene pairs, {len(ids) - len(todo)} already built, backend {model}"
+        + (" (with the flip check)" if flip else "") + f", back-projection {method}"
         + (f", {len(rejected)} rejected in review left out" if rejected else ""))
     changed = differs_from_defaults(cfg.gt)
     if changed:
@@ -175,6 +178,7 @@ def build_session(
         "shards": [session.rel(p) for p in shards],
         "backproject": method,
         "stereo_model": model,
+        "flip_check": flip,
         "gt_not_default": {k: {"value": v, "default": d} for k, (v, d) in changed.items()},
         "sign_vs_exact_px": sign_method_error(
             tuple(calib["image_size"]), *[np.asarray(calib[k]) for k in ("K_left", "D_left", "R1", "P1")]

@@ -31,6 +31,7 @@ def test_session_build_with_sgbm_writes_valid_shards_and_resumes(truth_session):
     assert summary["built"] == 2 and summary["failed"] == {}
     # the fixture's session.toml chose sgbm: the build says so, and what this version's default is
     assert summary["gt_not_default"] == {"stereo_model": {"value": "sgbm", "default": "shipped"}}
+    assert summary["flip_check"] is False  # a network's check: SGBM has none
     assert any("stereo_model = 'sgbm' (default 'shipped')" in line for line in said)
     shard = truth_session.root / summary["shards"][0]
     assert verify_shard(shard) == []
@@ -82,7 +83,8 @@ def test_new_weights_at_the_same_path_rebuild_the_pairs(truth_session, tmp_path)
     ckpt = tmp_path / "net.pt"
     torch.manual_seed(0)
     save_checkpoint(ckpt, create_model("dcdp-stereo-xs"))
-    assert build_session(truth_session, model=str(ckpt))["rebuilt_now"] == 2
+    first = build_session(truth_session, model=str(ckpt))
+    assert first["rebuilt_now"] == 2 and first["flip_check"] is True  # [gt] flip_check's default
     assert build_session(truth_session, model=str(ckpt))["rebuilt_now"] == 0
     torch.manual_seed(1)
     save_checkpoint(ckpt, create_model("dcdp-stereo-xs"))
