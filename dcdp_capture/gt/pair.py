@@ -6,7 +6,8 @@ a residual vertical offset of the pair is measured and taken out of the right vi
 (:func:`stereo_scale`); its disparity is upsampled to the full rectified grid; trusted pixels are
 kept (left-right check, texture: gt/confidence.py); each pixel of the ORIGINAL left image looks up
 its rectified disparity (exact or sign back-projection) and gets its depth along the original
-optical axis; RGB and depth are brought onto the cropped DP grid (gt/resample.py). The DP views themselves are never warped: only cropped.
+optical axis; RGB and depth are brought onto the cropped DP grid (gt/resample.py). The DP views
+themselves are never warped: only cropped.
 """
 
 from __future__ import annotations
