@@ -87,14 +87,16 @@ def _save_pair(path: Path, key: str, result: dict[str, Any], meta: dict[str, Any
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(root: str, model: str, device: str) -> None:
+def _init_worker(root: str, model: str, device: str, backend: Any = None) -> None:
+    """``backend``: one already made in this process (the in-process path), else built here."""
     import torch
 
     from ..stereo.backends import get_backend
 
     torch.set_num_threads(1)
     session = Session(Path(root))
-    backend = get_backend(model, device, flip_check=session.config.gt.flip_check)
+    if backend is None:
+        backend = get_backend(model, device, flip_check=session.config.gt.flip_check)
     _WORKER.update(session=session, geometry=load_geometry(session), backend=backend)
 
 
@@ -159,7 +161,7 @@ def build_session(
         m.set_stage("build-gt", "running", pairs=len(ids))
     if todo:
         if workers <= 1:
-            _init_worker(str(session.root), model, device)
+            _init_worker(str(session.root), model, device, backend)  # the weights are loaded once
             results = (_process(pid, method, keys[pid]) for pid in todo)
             _collect(results, len(todo), failures, say)
         else:
