@@ -144,7 +144,7 @@ def truth_backend_scores(session: Session, method: str) -> dict:
     g = load_geometry(session)
     maps, kept = [], []
     for pid in session.complete_pairs("scenes"):
-        sample = build_pair(session, pid, g, TruthBackend(session, pid, g), method)["sample"]
+        sample = build_pair(session, pid, g, TruthBackend(session, pid, g), method).sample
         maps.append(error_map_px(session, pid, sample, g))
         kept.append(pair_errors_px(session, pid, sample, g.f_rect_px, g.baseline_mm, g.image_size)[1])
     return {**scores_by_zone(maps), "kept_pct": float(100 * np.mean(kept))}

@@ -113,12 +113,12 @@ def probe(session: Session, model: str, cache: Path, pairs: int | None) -> dict:
     for pid in session.complete_pairs("scenes")[:pairs]:
         backend = TruthBackend(session, pid, g) if model == "truth" else cached
         built = build_pair(session, pid, g, backend, "exact")
-        every = build_pair(session, pid, g, TrustAll(backend), "exact")["sample"]
+        every = build_pair(session, pid, g, TrustAll(backend), "exact").sample
         grid = sample_grid(session, pid, g.image_size)
         inv_true, ok = true_inv_depth_on_grid(session, pid, g.image_size)
         margin, occluded = right_view_unmatched(session, pid, g)
         no_match = ok & (any_under(margin, grid) | any_under(occluded, grid))
-        s = built["sample"]
+        s = built.sample
         mask = ok & (s["mask"] > 0)
         err = fb * np.abs(s["inv_depth"] - inv_true)
         err_all = np.where(every["mask"] > 0, fb * np.abs(every["inv_depth"] - inv_true), np.nan)
@@ -136,7 +136,7 @@ def probe(session: Session, model: str, cache: Path, pairs: int | None) -> dict:
         add("dropped_right", dropped & (err_all <= 2))
         add("dropped_unbuilt", dropped & ~np.isfinite(err_all))
         errs.append(err[mask])
-        print(f"probe: pair {pid}: kept {100 * mask.sum() / ok.sum():.1f} %, stereo scale {built['stereo_scale']}", file=sys.stderr, flush=True)
+        print(f"probe: pair {pid}: kept {100 * mask.sum() / ok.sum():.1f} %, stereo scale {built.stereo.scale}", file=sys.stderr, flush=True)
     e = np.concatenate(errs)
     t = bins["truth_valid"]
     out = {k: round(100 * v / t, 2) for k, v in bins.items() if k != "truth_valid"}

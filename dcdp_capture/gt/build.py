@@ -27,7 +27,7 @@ from ..fsutil import atomic_path, provenance, sha256_file
 from ..session import Session
 from ..shards import ShardReader, ShardWriter
 from .backproject import sign_method_error
-from .pair import Geometry, build_pair
+from .pair import Geometry, GtSample, build_pair
 
 Say = Callable[[str], None]
 SAMPLE_KEYS = ("rgb", "dp_left", "dp_right", "disparity", "inv_depth", "mask", "confidence")
@@ -73,13 +73,13 @@ def _stored_key(path: Path) -> str | None:
         return None  # missing or damaged: rebuild
 
 
-def _save_pair(path: Path, key: str, result: dict[str, Any], meta: dict[str, Any]) -> None:
+def _save_pair(path: Path, key: str, result: GtSample, meta: dict[str, Any]) -> None:
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
             np.savez(
-                fh, key=key, meta=json.dumps(meta), K_out=result["K_out"], crop_dp=result["crop_dp"],
-                disp_small=result["disp_small"], conf_small=result["conf_small"],
-                **{f"sample_{k}": v for k, v in result["sample"].items()},
+                fh, key=key, meta=json.dumps(meta), K_out=result.K_out, crop_dp=result.crop_dp,
+                disp_small=result.stereo.disp_small, conf_small=result.stereo.conf_small,
+                **{f"sample_{k}": v for k, v in result.sample.items()},
             )
 
 
@@ -108,10 +108,11 @@ def _process(pair_id: str, method: str, key: str) -> dict[str, Any]:
         return {"pair_id": pair_id, "error": str(exc)}
     entry = session.manifest().pairs("scenes").get(pair_id, {})
     meta = {k: entry[k] for k in ("focus_m", "sync_offset_ms", "captured", "source", "flags", "exif") if k in entry}
-    if result["row_offset"] is not None:
-        meta["row_offset"] = result["row_offset"]  # what row alignment measured and did (goes into the shard)
+    row_offset = result.stereo.row_offset.as_dict() if result.stereo.row_offset else None
+    if row_offset is not None:
+        meta["row_offset"] = row_offset  # what row alignment measured and did (goes into the shard)
     _save_pair(_pair_path(session, pair_id), key, result, meta)
-    return {"pair_id": pair_id, "valid_fraction": result["valid_fraction"], "row_offset": result["row_offset"]}
+    return {"pair_id": pair_id, "valid_fraction": result.valid_fraction, "row_offset": row_offset}
 
 
 def build_session(

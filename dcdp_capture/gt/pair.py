@@ -1,33 +1,34 @@
 """One scene pair's ground truth: rectify, stereo, confidence, back-project, crop, resample.
 
 Data flow (DESIGN.md, "The pipeline"): the two RGB images are rectified with the session's maps;
-a residual vertical offset of the pair is measured and taken out of the right view's columns
-(gt/row_align.py, ``[gt] row_align``); the disparity backend runs at the stereo scale
-(:func:`stereo_scale`); its disparity is upsampled to the full rectified grid; trusted pixels are
-kept (left-right check, texture: gt/confidence.py); each pixel of the ORIGINAL left image looks up
-its rectified disparity (exact or sign back-projection) and gets its depth along the original
-optical axis; RGB and depth are brought onto the cropped DP grid (gt/resample.py). The DP views
-themselves are never warped: only cropped.
+stereo runs on the rectified pair by build-gt's rules (gt/rectified.py: row alignment, stereo
+scale, backend, trust mask); each pixel of the ORIGINAL left image looks up its rectified disparity
+(exact or sign back-projection) and gets its depth along the original optical axis; RGB and depth
+are brought onto the cropped DP grid (gt/resample.py). The DP views themselves are never warped:
+only cropped.
+
+Reading and maths are apart: :func:`load_pair` reads one pair of a session into
+:class:`PairInputs`; :func:`ground_truth` is a pure function of arrays, the geometry, a backend and
+a :class:`~dcdp_capture.config.GtConfig`, usable on any pair without a session.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import cv2
 import numpy as np
 
 from ..calib.rectify import remap
-from ..config import GtConfig, SessionConfig
+from ..config import GtConfig
 from ..errors import SessionError
 from ..imageio import read_image, read_rgb8
 from ..session import Session
+from ..stereo.backends import DisparityBackend
 from .backproject import depth_along_original_axis, original_to_rectified, sample_disparity
-from .confidence import confident_mask
+from .rectified import RectifiedStereo, rectified_stereo
 from .resample import EDGE_STD_DISP_PX, MIN_COVERAGE, dp_grid, resample_image, resample_masked
-from .row_align import align_right_rows, measure_row_offset
 
 
 @dataclass
@@ -54,6 +55,15 @@ class Geometry:
     def f_rect_px(self) -> float:
         return float(self.matrix("P1")[0, 0])
 
+    def max_disparity_px(self, min_depth_m: float) -> float:
+        """Full-resolution disparity of the nearest expected depth (sets the search range)."""
+        return self.f_rect_px * self.baseline_mm / 1000.0 / min_depth_m
+
+    def rectify(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Original (H, W[, 3]) views -> rectified views with the full-resolution maps."""
+        m = self.maps
+        return remap(left, m["left_map1"], m["left_map2"]), remap(right, m["right_map1"], m["right_map2"])
+
     def backproject_maps(self, method: str) -> tuple[np.ndarray, np.ndarray]:
         if method not in self._backproject:
             self._backproject[method] = original_to_rectified(
@@ -62,98 +72,83 @@ class Geometry:
         return self._backproject[method]
 
 
-def stereo_scale(gt: GtConfig, rect_size: tuple[int, int]) -> float:
-    """Resolution factor of the stereo run for a (w, h) rectified image.
+@dataclass(frozen=True)
+class PairInputs:
+    """What one scene pair's ground truth is made from (all arrays as read, original planes)."""
 
-    ``[gt] stereo_scale``, raised toward 1 while the stereo image stays within ``stereo_max_mpx``
-    megapixels: s = max(stereo_scale, min(1, sqrt(max_mpx / MP))); 0 MP switches the raise off.
-
-    The budget's default, 3 MP, is what the default 0.5 gives a 12 MP phone image, so a 12 MP
-    session runs at 0.5 and a smaller one at up to full resolution (a 1280x960 one at 1.0: its
-    error in full-resolution px is then not doubled by the upsampling).
-    """
-    s = gt.stereo_scale
-    if gt.stereo_max_mpx > 0:
-        w, h = rect_size
-        s = max(s, min(1.0, math.sqrt(gt.stereo_max_mpx * 1e6 / (w * h))))
-    return s
+    pair_id: str
+    left: np.ndarray  # (H, W, 3) uint8, the left (reference) RGB
+    right: np.ndarray  # (H, W, 3) uint8
+    dp_left: np.ndarray  # (Hd, Wd) uint16, the left phone's DP views
+    dp_right: np.ndarray
+    user_mask: np.ndarray | None = None  # (H, W) bool, True = exclude (masks/NNNN.png)
 
 
-def max_disparity_px(geometry: Geometry, min_depth_m: float, scale: float) -> int:
-    """Search range at the stereo scale for the nearest expected depth, a multiple of 16."""
-    full = geometry.f_rect_px * geometry.baseline_mm / 1000.0 / min_depth_m
-    return max(16, int(math.ceil(full * scale / 16.0)) * 16)
+@dataclass(frozen=True)
+class GtSample:
+    """One built sample: the shard arrays on the cropped DP grid, plus what the report needs."""
+
+    sample: dict[str, np.ndarray]  # rgb, dp_left, dp_right, disparity, inv_depth, mask, confidence
+    K_out: np.ndarray  # (3, 3) intrinsics of the output grid
+    crop_dp: int
+    stereo: RectifiedStereo
+
+    @property
+    def valid_fraction(self) -> float:
+        return float(self.sample["mask"].mean())
 
 
-def _upsample_disparity(disp_small: np.ndarray, size: tuple[int, int], scale: float) -> np.ndarray:
-    """Back to full rectified resolution: positions by the pixel-centre rule, values / scale.
-
-    Bilinear where the neighbourhood is smooth, nearest across depth edges (no halfway depths).
-    """
-    lin = cv2.resize(disp_small, size, interpolation=cv2.INTER_LINEAR)
-    near = cv2.resize(disp_small, size, interpolation=cv2.INTER_NEAREST)
-    k = np.ones((3, 3), np.uint8)
-    spread = cv2.resize(cv2.dilate(disp_small, k) - cv2.erode(disp_small, k), size, interpolation=cv2.INTER_NEAREST)
-    return (np.where(spread <= 1.0, lin, near) / scale).astype(np.float32)
-
-
-def build_pair(session: Session, pair_id: str, geometry: Geometry, backend: Any, method: str) -> dict[str, Any]:
-    """All arrays of one sample plus what the report needs; raises SessionError for a bad pair."""
-    cfg: SessionConfig = session.config
+def load_pair(session: Session, pair_id: str, image_size: tuple[int, int]) -> PairInputs:
+    """Read and check one scene pair of ``session``; SessionError names what is wrong with it."""
     paths = {side: session.find_image("scenes", side, pair_id) for side in ("left", "right")}
-    dp_paths = {side: session.dp_path(pair_id, side) for side in ("left", "right")}
     if None in paths.values():
         raise SessionError(f"scene pair {pair_id} lacks a side.")
+    dp_paths = {side: session.dp_path(pair_id, side) for side in ("left", "right")}
     for side, p in dp_paths.items():
         if not p.exists():
             raise SessionError(f"scene pair {pair_id} has no DP {side} view ({session.rel(p)}).")
     left, right = read_rgb8(paths["left"]), read_rgb8(paths["right"])
-    size = geometry.image_size
     for side, img in (("left", left), ("right", right)):
-        if (img.shape[1], img.shape[0]) != size:
+        if (img.shape[1], img.shape[0]) != image_size:
             raise SessionError(
-                f"scene pair {pair_id}: the {side} image is {img.shape[1]}x{img.shape[0]}, the calibration is for {size[0]}x{size[1]}."
+                f"scene pair {pair_id}: the {side} image is {img.shape[1]}x{img.shape[0]}, "
+                f"the calibration is for {image_size[0]}x{image_size[1]}."
             )
-    rect_l = remap(left, geometry.maps["left_map1"], geometry.maps["left_map2"])
-    rect_r = remap(right, geometry.maps["right_map1"], geometry.maps["right_map2"])
-    rect_size = (rect_l.shape[1], rect_l.shape[0])
-    row_offset = None
-    if cfg.gt.row_align:  # the rows a rig leaves misaligned, taken out before stereo (gt/row_align.py)
-        row_offset = measure_row_offset(rect_l, rect_r, cfg.gt.row_align_min_px, scale=cfg.calibration.residual_scale)
-        rect_r = align_right_rows(rect_r, row_offset)
-
-    # stereo at the configured scale, then back to the full rectified grid
-    s = stereo_scale(cfg.gt, rect_size)
-    small = (max(16, round(rect_size[0] * s)), max(16, round(rect_size[1] * s)))
-    if small != rect_size:
-        rect_l_s = cv2.resize(rect_l, small, interpolation=cv2.INTER_AREA)
-        rect_r_s = cv2.resize(rect_r, small, interpolation=cv2.INTER_AREA)
-    else:
-        rect_l_s, rect_r_s = rect_l, rect_r
-    max_disp = max_disparity_px(geometry, cfg.gt.min_depth_m, s)
-    disp_small, conf_backend = backend.disparity(rect_l_s, rect_r_s, max_disp)
-    conf_small, trusted_small = confident_mask(
-        conf_backend, rect_l_s, cfg.gt, scale=s, lr_sigma_px=getattr(backend, "lr_sigma_px", None)
-    )
-    disp_rect = _upsample_disparity(disp_small.astype(np.float32), rect_size, s)
-    trusted = cv2.resize(trusted_small.astype(np.uint8), rect_size, interpolation=cv2.INTER_NEAREST) > 0
-    conf_rect = cv2.resize(conf_small, rect_size, interpolation=cv2.INTER_NEAREST)
-
-    # back to the original left plane
-    map_x, map_y = geometry.backproject_maps(method)
-    disp_o, valid = sample_disparity(disp_rect, trusted, map_x, map_y)
-    depth_o = depth_along_original_axis(map_x, map_y, disp_o, valid, geometry.matrix("R1"), geometry.matrix("P1"), geometry.baseline_mm)
-    valid &= depth_o > 0
-    conf_o = cv2.remap(conf_rect, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
-    user_mask = _user_mask(session, pair_id, size)
-    if user_mask is not None:
-        valid &= ~user_mask
-
-    # onto the cropped DP grid
     dp_left, dp_right = read_image(dp_paths["left"]), read_image(dp_paths["right"])
     if dp_left.dtype != np.uint16 or dp_left.ndim != 2 or dp_left.shape != dp_right.shape:
         raise SessionError(f"scene pair {pair_id}: DP views must be two single-channel 16-bit images of one size.")
-    grid = dp_grid(size, (dp_left.shape[1], dp_left.shape[0]), cfg.gt.crop_px, what=f"the DP views of pair {pair_id}")
+    return PairInputs(pair_id, left, right, dp_left, dp_right, _user_mask(session, pair_id, image_size))
+
+
+def ground_truth(
+    inputs: PairInputs,
+    geometry: Geometry,
+    backend: DisparityBackend,
+    gt: GtConfig,
+    *,
+    row_align_scale: float = 0.5,
+) -> GtSample:
+    """The sample of one pair (pure: arrays in, arrays out). ``gt.backproject`` picks exact or sign.
+
+    ``row_align_scale``: resolution of the row-offset matching (``[calibration] residual_scale``).
+    """
+    size = geometry.image_size
+    rect_l, rect_r = geometry.rectify(inputs.left, inputs.right)
+    stereo = rectified_stereo(rect_l, rect_r, backend, gt, max_disp_px=geometry.max_disparity_px(gt.min_depth_m),
+                              row_align_scale=row_align_scale)
+
+    # back to the original left plane
+    map_x, map_y = geometry.backproject_maps(gt.backproject)
+    disp_o, valid = sample_disparity(stereo.disparity, stereo.trusted, map_x, map_y)
+    depth_o = depth_along_original_axis(map_x, map_y, disp_o, valid, geometry.matrix("R1"), geometry.matrix("P1"), geometry.baseline_mm)
+    valid &= depth_o > 0
+    conf_o = cv2.remap(stereo.confidence, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
+    if inputs.user_mask is not None:
+        valid &= ~inputs.user_mask
+
+    # onto the cropped DP grid
+    dp_shape = inputs.dp_left.shape
+    grid = dp_grid(size, (dp_shape[1], dp_shape[0]), gt.crop_px, what=f"the DP views of pair {inputs.pair_id}")
     with np.errstate(divide="ignore"):
         inv_full = np.where(valid, 1.0 / np.maximum(depth_o, 1e-9), 0.0)
     # the edge rule in disparity px: f·B/Z spreads over an output pixel as its disparity does
@@ -165,26 +160,23 @@ def build_pair(session: Session, pair_id: str, geometry: Geometry, backend: Any,
     confidence, _ = resample_masked(conf_o, valid, grid, max_rel_std=None, min_coverage=MIN_COVERAGE)
     disparity, confidence = np.where(mask, disparity, 0.0), np.where(mask, confidence, 0.0)
     sample = {
-        "rgb": resample_image(left, grid),
-        "dp_left": grid.crop(dp_left),
-        "dp_right": grid.crop(dp_right),
+        "rgb": resample_image(inputs.left, grid),
+        "dp_left": grid.crop(inputs.dp_left),
+        "dp_right": grid.crop(inputs.dp_right),
         "disparity": disparity,
         "inv_depth": inv_depth,
         "mask": mask.astype(np.uint8),
         "confidence": np.clip(confidence, 0, 1).astype(np.float16),
     }
-    return {
-        "sample": sample,
-        "K_out": grid.intrinsics(geometry.matrix("K_left")),
-        "crop_dp": grid.crop_dp,
-        "disp_small": disp_small.astype(np.float32),
-        "conf_small": conf_small,
-        "max_disp_small_px": max_disp,
-        "stereo_scale": s,
-        "valid_fraction": float(mask.mean()),
-        "trusted_fraction_rect": float(trusted.mean()),
-        "row_offset": row_offset.as_dict() if row_offset else None,
-    }
+    return GtSample(sample=sample, K_out=grid.intrinsics(geometry.matrix("K_left")), crop_dp=grid.crop_dp, stereo=stereo)
+
+
+def build_pair(session: Session, pair_id: str, geometry: Geometry, backend: DisparityBackend, method: str) -> GtSample:
+    """One pair of ``session`` with its [gt] settings (``method``: exact or sign back-projection)."""
+    cfg = session.config
+    inputs = load_pair(session, pair_id, geometry.image_size)
+    return ground_truth(inputs, geometry, backend, replace(cfg.gt, backproject=method),
+                        row_align_scale=cfg.calibration.residual_scale)
 
 
 def _user_mask(session: Session, pair_id: str, size: tuple[int, int]) -> np.ndarray | None:

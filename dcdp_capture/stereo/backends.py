@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -16,6 +17,23 @@ from ..devices import torch_device
 from ..errors import DcdpError
 
 SHIPPED_NAME = "stereo_dcdp-stereo-s2.pt"  # under dcdp_capture/weights/ (docs/stereo.md: how it was made)
+
+
+class DisparityBackend(Protocol):
+    """What build-gt and ``dcdp disparity`` need of a stereo method."""
+
+    name: str
+    # confidence = exp(-|disagreement| / lr_sigma_px) in px of the input; None: not a px disagreement
+    lr_sigma_px: float | None
+
+    @property
+    def identity(self) -> str:
+        """What its results depend on (build-gt's resume keys)."""
+        ...
+
+    def disparity(self, left: np.ndarray, right: np.ndarray, max_disp: int = 256) -> tuple[np.ndarray, np.ndarray]:
+        """left, right (H, W[, 3]) rectified -> (disparity (H, W) float32 >= 0 dense, confidence (H, W) in [0, 1])."""
+        ...
 
 
 def shipped_weights() -> Path | None:

@@ -20,8 +20,8 @@ def disparity_error_px(session, pair_id, sample) -> np.ndarray:
 def test_exact_backprojection_of_true_disparity_recovers_the_true_depth(truth_session):
     g = load_geometry(truth_session)
     result = build_pair(truth_session, "0001", g, TruthBackend(truth_session, "0001", g), "exact")
-    err = disparity_error_px(truth_session, "0001", result["sample"])
-    assert result["valid_fraction"] > 0.6
+    err = disparity_error_px(truth_session, "0001", result.sample)
+    assert result.valid_fraction > 0.6
     assert np.median(err) < 0.02 and np.percentile(err, 99) < 0.3
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from dcdp_capture.config import GtConfig
 from dcdp_capture.gt.confidence import confident_mask, lr_disagreement_px
-from dcdp_capture.gt.pair import stereo_scale
+from dcdp_capture.gt.rectified import stereo_scale
 from dcdp_capture.gt.resample import EDGE_STD_DISP_PX, dp_grid, resample_masked
 
 

@@ -1,0 +1,123 @@
+"""Stereo on one rectified pair, as build-gt runs it: row alignment, stereo scale, backend, trust mask.
+
+This is the stage build-gt and ``dcdp disparity --mask`` share (gt/pair.py calls it for every scene
+pair; the CLI calls it on any rectified pair a user brings):
+
+    rectified left, right (H, W[, 3]) full resolution
+      -> residual row offset measured and taken out of the right view (gt/row_align.py, [gt] row_align)
+      -> both views resized to the stereo scale s (:func:`stereo_scale`)
+      -> backend.disparity at s -> (disparity, confidence) at s
+      -> trusted pixels by the [gt] rules (gt/confidence.py)
+      -> disparity / s on the full rectified grid (bilinear where smooth, nearest across edges)
+
+Nothing here reads a file: inputs are arrays and a :class:`~dcdp_capture.config.GtConfig`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..config import GtConfig
+from ..stereo.backends import DisparityBackend
+from .confidence import confident_mask
+from .row_align import RowOffset, align_right_rows, measure_row_offset
+
+
+@dataclass(frozen=True)
+class RectifiedStereo:
+    """Stereo of one rectified pair; full-grid arrays are (H, W) of the rectified input."""
+
+    disparity: np.ndarray  # float32 full-resolution px, x_right = x_left - d
+    trusted: np.ndarray  # bool, the [gt] trust rules
+    confidence: np.ndarray  # float32 in [0, 1], the backend's damped where texture is weak
+    disp_small: np.ndarray  # float32 at the stereo scale, stereo-scale px (what the backend returned)
+    conf_small: np.ndarray
+    scale: float
+    max_disp_small_px: int
+    row_offset: RowOffset | None  # None when [gt] row_align is off
+
+    @property
+    def trusted_fraction(self) -> float:
+        return float(self.trusted.mean())
+
+
+def stereo_scale(gt: GtConfig, rect_size: tuple[int, int]) -> float:
+    """Resolution factor of the stereo run for a (w, h) rectified image.
+
+    ``[gt] stereo_scale``, raised toward ``stereo_max_scale`` while the stereo image stays within
+    ``stereo_max_mpx`` megapixels: s = max(stereo_scale, min(stereo_max_scale, sqrt(max_mpx / MP)));
+    0 MP switches the raise off.
+
+    The budget's default, 3 MP, is what the default 0.5 gives a 12 MP phone image, so a 12 MP
+    session runs at 0.5 and a smaller one at up to full resolution (a 1280x960 one at 1.0: its
+    error in full-resolution px is then not doubled by the upsampling).
+    """
+    s = gt.stereo_scale
+    if gt.stereo_max_mpx > 0:
+        w, h = rect_size
+        s = max(s, min(gt.stereo_max_scale, math.sqrt(gt.stereo_max_mpx * 1e6 / (w * h))))
+    return s
+
+
+def upsample_disparity(disp_small: np.ndarray, size: tuple[int, int], scale: float) -> np.ndarray:
+    """Back to full rectified resolution (w, h): positions by the pixel-centre rule, values / scale.
+
+    Bilinear where the neighbourhood is smooth, nearest across depth edges (no halfway depths).
+    """
+    if (disp_small.shape[1], disp_small.shape[0]) == size and scale == 1.0:
+        return disp_small.astype(np.float32)
+    interp = cv2.INTER_AREA if scale > 1 else cv2.INTER_LINEAR  # scale > 1: the stereo image was larger
+    lin = cv2.resize(disp_small, size, interpolation=interp)
+    near = cv2.resize(disp_small, size, interpolation=cv2.INTER_NEAREST)
+    k = np.ones((3, 3), np.uint8)
+    spread = cv2.resize(cv2.dilate(disp_small, k) - cv2.erode(disp_small, k), size, interpolation=cv2.INTER_NEAREST)
+    return (np.where(spread <= 1.0, lin, near) / scale).astype(np.float32)
+
+
+def to_stereo_scale(img: np.ndarray, scale: float) -> np.ndarray:
+    """(H, W[, C]) image resized by ``scale`` (area when shrinking, cubic when enlarging)."""
+    if scale == 1.0:
+        return img
+    h, w = img.shape[:2]
+    size = (max(16, round(w * scale)), max(16, round(h * scale)))
+    return cv2.resize(img, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC)
+
+
+def rectified_stereo(
+    rect_left: np.ndarray,
+    rect_right: np.ndarray,
+    backend: DisparityBackend,
+    gt: GtConfig,
+    *,
+    max_disp_px: float,
+    row_align_scale: float = 0.5,
+) -> RectifiedStereo:
+    """Disparity and trust mask of a rectified pair by build-gt's rules (module docstring).
+
+    rect_left, rect_right: (H, W[, 3]) of one size, full resolution. ``max_disp_px``: the largest
+    disparity to search, in full-resolution px (the search at the stereo scale is a multiple of 16
+    covering it). ``row_align_scale``: resolution of the matching that measures the row offset.
+    """
+    if rect_left.shape[:2] != rect_right.shape[:2]:
+        h, w = rect_left.shape[:2]
+        raise ValueError(f"rectified views differ in size ({w}x{h} vs {rect_right.shape[1]}x{rect_right.shape[0]})")
+    size = (rect_left.shape[1], rect_left.shape[0])
+    row_offset = None
+    if gt.row_align:  # the rows a rig leaves misaligned, taken out before stereo (gt/row_align.py)
+        row_offset = measure_row_offset(rect_left, rect_right, gt.row_align_min_px, scale=row_align_scale)
+        rect_right = align_right_rows(rect_right, row_offset)
+    s = stereo_scale(gt, size)
+    left_s, right_s = to_stereo_scale(rect_left, s), to_stereo_scale(rect_right, s)
+    max_disp = max(16, int(math.ceil(max_disp_px * s / 16.0)) * 16)
+    disp_small, conf_backend = backend.disparity(left_s, right_s, max_disp)
+    conf_small, trusted_small = confident_mask(conf_backend, left_s, gt, scale=s, lr_sigma_px=backend.lr_sigma_px)
+    disp = upsample_disparity(disp_small.astype(np.float32), size, s)
+    near = cv2.INTER_NEAREST
+    trusted = cv2.resize(trusted_small.astype(np.uint8), size, interpolation=near) > 0
+    return RectifiedStereo(disparity=disp, trusted=trusted, confidence=cv2.resize(conf_small, size, interpolation=near),
+                           disp_small=disp_small.astype(np.float32), conf_small=conf_small, scale=s,
+                           max_disp_small_px=max_disp, row_offset=row_offset)
