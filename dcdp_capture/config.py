@@ -96,6 +96,9 @@ class GtConfig:
     flip_check: bool = _opt(
         True, "network: one more pass on the pair upside down; mean disparity, their disagreement counted like the left-right one"
     )
+    adapt: bool = _opt(
+        False, "network: fine-tune a copy of the weights on this session's pairs first ([adapt], `dcdp stereo adapt`)"
+    )
     row_align: bool = _opt(True, "measure each pair's residual vertical offset and resample the right view's columns to remove it")
     row_align_min_px: float = _opt(
         0.5, "row_align: only when the fitted offset's RMS reaches this (full-res px; below, resampling costs as much)", min=0.0
@@ -111,6 +114,29 @@ class GtConfig:
     min_texture: float = _opt(
         2.0, "local grey-level standard deviation (0-255) that makes a pixel textured (sgbm: needed everywhere)", min=0.0
     )
+
+
+@dataclass(frozen=True)
+class AdaptConfig:
+    """Adapting the stereo network to real pairs without ground truth (docs/stereo.md, "Adaptation")."""
+
+    steps: int = _opt(200, "optimizer steps", min=1)
+    max_pairs: int = _opt(16, "a session: at most this many scene pairs, evenly spread, give the training crops", min=1)
+    lr: float = _opt(2e-4, "AdamW learning rate (constant)", min_excl=0.0)
+    batch: int = _opt(2, "crops per step", min=1)
+    crop_w: int = _opt(320, "crop width at the stereo scale (a multiple of 8)", min=16)
+    crop_h: int = _opt(256, "crop height at the stereo scale (a multiple of 8)", min=16)
+    photometric_weight: float = _opt(0.0, "weight of the SSIM + L1 reconstruction of the left view from the right", min=0.0)
+    smoothness_weight: float = _opt(0.0, "weight of the edge-aware smoothness term", min=0.0)
+    seed: int = _opt(0, "crops and augmentation are a pure function of (seed, step)", min=0)
+
+    def __post_init__(self) -> None:
+        if self.crop_w % 8 or self.crop_h % 8:
+            raise ConfigError(f"[adapt] crop_w and crop_h must be multiples of 8, got {self.crop_w}x{self.crop_h}.")
+
+    @property
+    def crop(self) -> tuple[int, int]:
+        return self.crop_w, self.crop_h
 
 
 @dataclass(frozen=True)
@@ -178,6 +204,7 @@ class SessionConfig:
     rig: RigConfig = field(default_factory=RigConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     gt: GtConfig = field(default_factory=GtConfig)
+    adapt: AdaptConfig = field(default_factory=AdaptConfig)
     dp: DpConfig = field(default_factory=DpConfig)
     trigger: TriggerConfig = field(default_factory=TriggerConfig)
     phones: PhonesConfig = field(default_factory=PhonesConfig)

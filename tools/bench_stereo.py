@@ -1,6 +1,9 @@
 #!/usr/bin/env python3
-"""Stereo benchmark: SGBM+WLS and network checkpoints side by side, with and without a
-vertical misalignment of the right view, plus seconds per megapixel and a 2000x1500 run.
+"""Stereo benchmark on real and held-out procedural pairs: SGBM, the network, fused, adapted.
+
+Every method runs through build-gt's own stage for a rectified pair (gt/rectified.py: row
+alignment, stereo scale, backend, the [gt] trust rules), so its "dense" output is what
+`dcdp disparity` writes and its "mask" what `dcdp disparity --mask` (and build-gt) trusts.
 
 Data
   motorcycle  Middlebury 2014 "Motorcycle" as shipped by scikit-image (skimage.data.
@@ -10,11 +13,25 @@ Data
   boxes,fence procedural scene families NOT used in training (dcdp_capture.stereo.synth),
               seeds from 1e6 up (training draws seeds from 0), exact non-occluded masks.
 
-Metrics: EPE (px), bad-1, bad-2 (% of pixels with error > 1 / 2 px), over every pixel with
-ground truth ("dense": the methods must answer everywhere) and over non-occluded pixels.
+Methods (``--method``, repeatable; default sgbm+wls, sgbm-lr, shipped, fused)
+  sgbm+wls    OpenCV SGBM + WLS, both views padded on the left (stereo/sgbm.py); mask: [gt] sgbm rule
+  sgbm-lr     SGBM alone (same padding and parameters); mask: its own left-right check
+  shipped, PATH, fused, fused:PATH
+              the network / SGBM and the network together (stereo/fused.py); mask: the [gt] rules
+  suffixes    +adapt (test-time adaptation on the pair itself first, [adapt] defaults; real
+              pairs only unless --adapt-synth), @S ([gt] stereo_max_scale = S), -noflip (no
+              upside-down pass)
 
-    python tools/bench_stereo.py --model RUN/model.pt [--model ...] [--count 4] [--shift 2]
-        [--row-align] [--speed] [--threads 2] [--json out.json]
+Conditions: the pair as is, and with the right view shifted down by ``--shift`` px (2); both go
+through row alignment ([gt] row_align, on by default); ``--raw-shift`` adds the shifted pair with
+row alignment off.
+
+Metrics: EPE (px), bad-1, bad-2 (% of pixels with error > 1 / 2 px) over every pixel with ground
+truth ("dense": the methods must answer everywhere) and over non-occluded pixels; the mask's
+share of the ground-truth pixels and bad-2 among them; seconds per megapixel.
+
+    python tools/bench_stereo.py [--method SPEC ...] [--count 4] [--shift 2] [--raw-shift]
+        [--speed --model CKPT] [--threads 2] [--json out.json]
 """
 
 from __future__ import annotations
@@ -26,6 +43,7 @@ import resource
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -64,40 +82,92 @@ def shift_vertically(img: np.ndarray, px: float) -> np.ndarray:
     return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
-def _shift_label(shift) -> str:
-    return f"{shift:g}" if isinstance(shift, (int, float)) else str(shift)
+@dataclass(frozen=True)
+class Method:
+    """One benchmark row's recipe: a backend spec and how the rectified-pair stage runs it."""
+
+    label: str
+    backend: str  # sgbm, sgbm-raw, shipped, PATH, fused, fused:PATH
+    own_check: bool = False  # sgbm-lr: the mask is SGBM's own left-right check, not the [gt] rule
+    adapt: bool = False
+    max_scale: float = 1.0
+    flip_check: bool = True
 
 
-def run_methods(methods, samples, shifts, row_align: bool = False):
-    """Every method on every sample at every shift; with ``row_align`` each shifted pair once more
-    after build-gt's row alignment (gt/row_align.py), reported as shift "P+aligned"."""
-    from dcdp_capture.gt.row_align import align_right_rows, measure_row_offset
+def parse_method(spec: str) -> Method:
+    """'NAME[+adapt][@S][-noflip]' -> Method (module docstring)."""
+    name, flip = (spec[: -len("-noflip")], False) if spec.endswith("-noflip") else (spec, True)
+    name, _, scale = name.partition("@")
+    name, plus, _ = name.partition("+adapt")
+    backend = {"sgbm+wls": "sgbm", "sgbm-lr": "sgbm-raw"}.get(name, name)
+    return Method(spec, backend, own_check=name == "sgbm-lr", adapt=bool(plus), max_scale=float(scale or 1.0), flip_check=flip)
+
+
+def make_backends(methods: list[Method]):
+    from dcdp_capture.stereo.backends import get_backend
+
+    made = {}
+    for m in methods:
+        key = (m.backend, m.flip_check)
+        if key not in made:
+            made[key] = get_backend(m.backend, flip_check=m.flip_check and m.backend not in ("sgbm", "sgbm-raw"))
+    return made
+
+
+def run_method(m: Method, backend, left, right, max_disp: int, row_align: bool, real: bool, adapt_synth: bool):
+    """(dense disparity, trust mask, seconds) of one method on one pair, or None (an adapted method on a skipped pair)."""
+    from dcdp_capture.config import AdaptConfig, GtConfig
+    from dcdp_capture.gt.adapt import adapt_to_pair
+    from dcdp_capture.gt.rectified import stereo_inputs, stereo_on
+
+    if m.adapt and not (real or adapt_synth):
+        return None
+    gt = GtConfig(row_align=row_align, stereo_max_scale=m.max_scale)
+    t0 = time.perf_counter()
+    inputs = stereo_inputs(left, right, gt, max_disp_px=max_disp, row_align_scale=1.0)
+    if m.adapt:
+        backend = adapt_to_pair(backend, inputs, AdaptConfig())
+    out = stereo_on(inputs, backend, gt)
+    trusted = out.trusted
+    if m.own_check:  # SGBM's own left-right check (its confidence is 1 where it passed, 0 elsewhere)
+        import cv2
+
+        trusted = cv2.resize((out.conf_small > 0).astype(np.uint8), inputs.full_size, interpolation=cv2.INTER_NEAREST) > 0
+    return out.disparity, trusted, time.perf_counter() - t0, out.row_offset
+
+
+def run_methods(methods: list[Method], samples, shift: float, raw_shift: bool = False, adapt_synth: bool = False):
+    """Every method on every sample: as is, shifted by ``shift`` (row alignment on), and with
+    ``raw_shift`` shifted without row alignment ("P raw")."""
     from dcdp_capture.stereo.metrics import disparity_errors
 
+    backends = make_backends(methods)
     rows = []
-    conditions = [(shift, False) for shift in shifts] + [(shift, True) for shift in shifts if row_align and shift]
+    conditions = [(0.0, True), (shift, True)] + ([(shift, False)] if raw_shift else [])
     for s in samples:
-        for shift, aligned in conditions:
-            right = shift_vertically(s["right"], shift)
-            if aligned:
-                offset = measure_row_offset(s["left"], right, min_rms_px=0.5, scale=1.0)
-                right = align_right_rows(right, offset)
-                shift = f"{shift:g}+aligned"
-                print(f"  {s['name']:<12} row offset {offset.coef[0]:+.2f} px ({offset.n_matches} matches, "
-                      f"applied {offset.applied})", file=sys.stderr)
-            for name, backend in methods:
-                t0 = time.perf_counter()
-                disp, _ = backend.disparity(s["left"], right, s["max_disp"])
-                dt = time.perf_counter() - t0
+        real = "#" not in s["name"]
+        for px, align in conditions:
+            right = shift_vertically(s["right"], px)
+            label = f"{px:g}" + ("" if align or not px else " raw")
+            for m in methods:
+                res = run_method(m, backends[(m.backend, m.flip_check)], s["left"], right, s["max_disp"], align, real, adapt_synth)
+                if res is None:
+                    continue
+                disp, trusted, dt, offset = res
                 h, w = disp.shape
                 assert disp.shape == s["disp"].shape and np.isfinite(disp).all()
                 dense = disparity_errors(disp, s["disp"], s["valid"])
                 nonocc = disparity_errors(disp, s["disp"], s["nonocc"])
-                rows.append({"data": s["name"], "shift_px": shift, "method": name, "s_per_mpx": dt / (h * w / 1e6),
+                masked = disparity_errors(disp, s["disp"], s["valid"] & trusted)
+                share = 100.0 * masked["n_px"] / max(dense["n_px"], 1)
+                rows.append({"data": s["name"], "shift_px": label, "method": m.label, "s_per_mpx": dt / (h * w / 1e6),
+                             "row_offset_px": offset.coef[0] if offset and offset.applied else 0.0,
                              **{f"dense_{k}": v for k, v in dense.items() if k != "n_px"},
-                             **{f"nonocc_{k}": v for k, v in nonocc.items() if k != "n_px"}})
-                print(f"  {s['name']:<12} shift {_shift_label(shift)}  {name:<28} dense bad2 {dense['bad2_pct']:6.2f}%  "
-                      f"EPE {dense['epe_px']:6.2f}  ({dt:.1f} s)", file=sys.stderr)
+                             **{f"nonocc_{k}": v for k, v in nonocc.items() if k != "n_px"},
+                             "mask_share_pct": share, "mask_bad2_pct": masked["bad2_pct"]})
+                print(f"  {s['name']:<12} shift {label:<5} {m.label:<22} dense bad2 {dense['bad2_pct']:6.2f}%  EPE "
+                      f"{dense['epe_px']:5.2f}  mask {share:5.1f}% @ bad2 {masked['bad2_pct']:5.2f}%  ({dt:.1f} s)",
+                      file=sys.stderr, flush=True)
     return rows
 
 
@@ -116,12 +186,13 @@ def summarise(rows):
 
 
 def markdown(summary):
-    head = "| data | n | shift px | method | dense EPE | dense bad-1 % | dense bad-2 % | nonocc EPE | nonocc bad-2 % | s/MP |"
-    lines = [head, "|" + "---|" * 10]
+    head = ("| data | n | shift px | method | dense EPE | dense bad-1 % | dense bad-2 % | nonocc EPE | nonocc bad-2 % "
+            "| mask share % | mask bad-2 % | s/MP |")
+    lines = [head, "|" + "---|" * 12]
     for r in summary:
-        lines.append(f"| {r['data']} | {r['n']} | {_shift_label(r['shift_px'])} | {r['method']} | {r['dense_epe_px']:.2f} | "
-                     f"{r['dense_bad1_pct']:.1f} | {r['dense_bad2_pct']:.1f} | {r['nonocc_epe_px']:.2f} | "
-                     f"{r['nonocc_bad2_pct']:.1f} | {r['s_per_mpx']:.2f} |")
+        lines.append(f"| {r['data']} | {r['n']} | {r['shift_px']} | {r['method']} | {r['dense_epe_px']:.2f} | "
+                     f"{r['dense_bad1_pct']:.1f} | {r['dense_bad2_pct']:.2f} | {r['nonocc_epe_px']:.2f} | "
+                     f"{r['nonocc_bad2_pct']:.1f} | {r['mask_share_pct']:.1f} | {r['mask_bad2_pct']:.2f} | {r['s_per_mpx']:.2f} |")
     return "\n".join(lines)
 
 
@@ -173,13 +244,15 @@ def speed(models, size, threads):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--model", action="append", default=[], help="network checkpoint (repeatable)")
-    ap.add_argument("--no-sgbm", action="store_true")
+    ap.add_argument("--method", action="append", default=[], help="method spec (repeatable; module docstring)")
+    ap.add_argument("--model", action="append", default=[], help="a network checkpoint to add (repeatable; --speed times these)")
+    ap.add_argument("--no-sgbm", action="store_true", help="--speed: leave SGBM out")
     ap.add_argument("--families", default="boxes,fence")
     ap.add_argument("--count", type=int, default=4, help="procedural pairs per family")
     ap.add_argument("--synth-size", default="512x384")
     ap.add_argument("--shift", type=float, default=2.0, help="vertical shift of the right view (px) for the second run")
-    ap.add_argument("--row-align", action="store_true", help="also run the shifted pairs after build-gt's row alignment")
+    ap.add_argument("--raw-shift", action="store_true", help="also run the shifted pairs without row alignment")
+    ap.add_argument("--adapt-synth", action="store_true", help="+adapt methods on the procedural pairs too (minutes each)")
     ap.add_argument("--speed", action="store_true", help="also time 2000x1500 in fresh processes (peak memory)")
     ap.add_argument("--size", default="2000x1500")
     ap.add_argument("--threads", type=int, default=2)
@@ -195,14 +268,13 @@ def main() -> None:
     import cv2
     import torch
 
-    from dcdp_capture.stereo.backends import get_backend
-
     torch.set_num_threads(a.threads)
     cv2.setNumThreads(a.threads)
-    methods = ([] if a.no_sgbm else [("sgbm+wls", get_backend("sgbm"))]) + [(m, get_backend(m)) for m in a.model]
+    specs = a.method or ["sgbm+wls", "sgbm-lr", "shipped", "fused"]
+    methods = [parse_method(m) for m in specs + a.model]
     syn = tuple(int(v) for v in a.synth_size.split("x"))
     samples = [load_motorcycle()] + [load_synth(f, k, syn) for f in a.families.split(",") if f for k in range(a.count)]
-    rows = run_methods(methods, samples, [0.0, a.shift], row_align=a.row_align)
+    rows = run_methods(methods, samples, a.shift, raw_shift=a.raw_shift, adapt_synth=a.adapt_synth)
     summary = summarise(rows)
     result = {"command": " ".join(sys.argv), "threads": a.threads, "summary": summary, "rows": rows}
     if a.speed:

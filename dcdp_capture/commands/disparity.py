@@ -1,4 +1,4 @@
-"""``dcdp disparity``: disparity of one rectified pair (network or SGBM + WLS)."""
+"""``dcdp disparity``: disparity and trust mask of one rectified pair, by build-gt's own rules."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from .options import emit_json, force_option, json_option, parse_iters, progress
+from .options import SessionType, emit_json, force_option, json_option, parse_iters, progress
 
 
 @click.command()
@@ -15,55 +15,92 @@ from .options import emit_json, force_option, json_option, parse_iters, progress
 @click.argument("right", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="Disparity .npy: float32 (H, W), px, x_right = x_left - d.")
-@click.option("--model", default="shipped", show_default=True,
-              help="'shipped' (bundled weights), 'sgbm' (OpenCV SGBM + WLS), 'sgbm-raw', or a checkpoint PATH.")
-@click.option("--max-disp", default=256, show_default=True, type=click.IntRange(8), help="Largest disparity searched (px).")
+@click.option("--model", default=None,
+              help="'shipped' (bundled weights), 'fused' (SGBM and the network), 'sgbm' (SGBM + WLS), 'sgbm-raw', "
+                   "a checkpoint PATH or 'fused:PATH' (default: [gt] stereo_model, shipped).")
+@click.option("--max-disp", default=256, show_default=True, type=click.IntRange(8), help="Largest disparity searched (px of LEFT).")
+@click.option("--mask", "mask_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Also write the trust mask build-gt's [gt] rules give this pair (.npy, uint8 (H, W), 1 = trusted).")
+@click.option("--adapt", is_flag=True,
+              help="Network only: fine-tune a copy of the weights on this pair first (SGBM's consistent matches as labels; [adapt] settings).")
+@click.option("--session", "session", type=SessionType(), default=None,
+              help="Take the [gt] and [adapt] settings from this session's session.toml (default: this version's defaults).")
+@click.option("--scale", type=click.FloatRange(0.05, 4.0), default=None,
+              help="Run the stereo at this resolution factor (default: build-gt's rule, [gt] stereo_scale / stereo_max_mpx).")
+@click.option("--row-align/--no-row-align", default=None,
+              help="Measure the pair's residual vertical offset and take it out of RIGHT first (default: [gt] row_align, on).")
+@click.option("--flip-check/--no-flip-check", default=None,
+              help="Network: one more pass on the pair upside down (default: [gt] flip_check, on).")
 @click.option("--device", default="cpu", show_default=True, help="torch device for the network (cpu, cuda, ...).")
 @click.option("--iters", default=None, metavar="N8,N4[,N2]",
               help="Network only: refinement steps at 1/8, 1/4 and 1/2 (default: the checkpoint's, 8,4,3 shipped; N2 = 0 skips the 1/2 level).")
-@click.option("--flip-check", is_flag=True,
-              help="Network only: one more pass on the pair upside down; mean disparity, and their disagreement counts in the confidence.")
 @click.option("--png", "png", type=click.Path(dir_okay=False, path_type=Path), help="Also write a colour PNG of the disparity.")
 @click.option("--confidence", "conf_path", type=click.Path(dir_okay=False, path_type=Path),
-              help="Also write the left-right confidence (.npy, float32 in [0, 1]).")
+              help="Also write the confidence (.npy, float32 in [0, 1]).")
 @force_option
 @json_option
-def disparity(left, right, out, model, max_disp, device, iters, flip_check, png, conf_path, force, as_json):
-    """Dense disparity of the rectified pair LEFT RIGHT (left is the reference)."""
+def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scale, row_align, flip_check, device, iters,
+              png, conf_path, force, as_json):
+    """Dense disparity of the rectified pair LEFT RIGHT (left is the reference), as build-gt computes it."""
+    import dataclasses
+
     import numpy as np
 
+    from ..config import AdaptConfig, GtConfig
     from ..fsutil import atomic_path, atomic_write_json, provenance
+    from ..gt.adapt import adapt_to_pair
+    from ..gt.rectified import stereo_inputs, stereo_on
     from ..imageio import read_image, write_image
     from ..stereo.backends import get_backend
     from ..stereo.plots import disparity_colour
 
-    wanted = [p for p in (out, png, conf_path) if p is not None]
+    wanted = [p for p in (out, png, conf_path, mask_path) if p is not None]
     if not force and all(p.exists() for p in wanted) and _valid_npy(out):
         progress(f"{out} exists; skipped (use --force to redo)")
         return
+    gt = session.config.gt if session is not None else GtConfig()
+    adapt_cfg = session.config.adapt if session is not None else AdaptConfig()
+    overrides = {"row_align": row_align, "flip_check": flip_check}
+    if scale is not None:
+        overrides.update(stereo_scale=scale, stereo_max_mpx=0.0)
+    gt = dataclasses.replace(gt, **{k: v for k, v in overrides.items() if v is not None})
+    model = model or gt.stereo_model
+    is_sgbm = model in ("sgbm", "sgbm-raw")
+    if is_sgbm and (flip_check or adapt or iters):
+        raise click.UsageError(f"--{'flip-check' if flip_check else 'adapt' if adapt else 'iters'} applies to the network, not to SGBM.")
     left_img, right_img = read_image(left), read_image(right)
-    if flip_check and model in ("sgbm", "sgbm-raw"):
-        raise click.UsageError("--flip-check applies to the network, not to SGBM.")
-    backend = get_backend(model, device=device, iters=parse_iters(iters) if iters else None, flip_check=flip_check)
+    backend = get_backend(model, device=device, iters=parse_iters(iters) if iters else None, flip_check=gt.flip_check and not is_sgbm)
     t0 = time.time()
-    disp, conf = backend.disparity(left_img, right_img, max_disp)
+    inputs = stereo_inputs(left_img, right_img, gt, max_disp_px=max_disp)
+    if adapt:
+        backend = adapt_to_pair(backend, inputs, adapt_cfg, progress=progress)
+    result = stereo_on(inputs, backend, gt)
     seconds = time.time() - t0
+    disp = result.disparity
     with atomic_path(out) as tmp:
         np.save(tmp, disp.astype(np.float32))
     if conf_path is not None:
         with atomic_path(conf_path) as tmp:
-            np.save(tmp, conf.astype(np.float32))
+            np.save(tmp, result.confidence.astype(np.float32))
+    if mask_path is not None:
+        with atomic_path(mask_path) as tmp:
+            np.save(tmp, result.trusted.astype(np.uint8))
     if png is not None:
         write_image(png, disparity_colour(disp, max_disp=None))
     h, w = disp.shape
     steps = getattr(backend, "iters", None)  # None: the checkpoint's own counts (and for SGBM)
-    info = {"out": str(out), "model": backend.name, "size": [w, h], "max_disp": max_disp,
-            "iters": list(steps) if steps else None, "flip_check": flip_check, "seconds": round(seconds, 3),
+    ro = result.row_offset
+    info = {"out": str(out), "model": backend.name, "identity": backend.identity, "size": [w, h], "max_disp": max_disp,
+            "stereo_scale": result.scale, "iters": list(steps) if steps else None, "flip_check": gt.flip_check and not is_sgbm,
+            "adapted": adapt, "row_offset": ro.as_dict() if ro else None, "seconds": round(seconds, 3),
             "disp_min_px": float(disp.min()), "disp_max_px": float(disp.max()),
-            "mean_confidence": float(conf.mean()) if conf is not None else None}
+            "mean_confidence": float(result.confidence.mean()), "trusted_fraction": round(result.trusted_fraction, 4),
+            "gt": dataclasses.asdict(gt)}
     atomic_write_json(out.with_name(out.name + ".json"),
                       {**info, "provenance": provenance({"left": left, "right": right})})
-    progress(f"{backend.name}: {w}x{h} in {seconds:.1f} s, disparity {info['disp_min_px']:.1f}..{info['disp_max_px']:.1f} px")
+    aligned = f", rows aligned ({ro.coef[0]:+.2f} px)" if ro and ro.applied else ""
+    progress(f"{backend.name}: {w}x{h} at stereo scale {result.scale:g}{aligned} in {seconds:.1f} s, disparity "
+             f"{info['disp_min_px']:.1f}..{info['disp_max_px']:.1f} px, {100 * result.trusted_fraction:.1f}% trusted")
     if as_json:
         emit_json(info)
     else:

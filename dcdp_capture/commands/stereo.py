@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .options import emit_json, json_option, parse_fraction_range, parse_iters, parse_size, progress
+from .options import emit_json, force_option, json_option, parse_fraction_range, parse_iters, parse_size, progress, session_argument
 
 
 @click.group()
@@ -83,3 +83,37 @@ def synth(out, count, size, families, seed, supersample, near_disp):
     written, skipped = write_synth_folder(out, count, parse_size(size), families.split(","), seed, supersample, progress,
                                           near_disp_frac=parse_fraction_range(near_disp, "--near-disp"))
     click.echo(f"{out}: {written} pairs rendered, {skipped} already there")
+
+
+@stereo.command("adapt")
+@session_argument
+@click.option("--model", default=None, help="The network to adapt: shipped, fused, a checkpoint PATH or fused:PATH (default: [gt] stereo_model).")
+@click.option("--device", default="cpu", show_default=True, help="torch device: cpu, cuda, ...")
+@click.option("--threads", default=None, type=click.IntRange(1), help="CPU threads for torch (default: torch's choice).")
+@force_option
+@json_option
+def adapt(session, model, device, threads, force, as_json):
+    """Fine-tune a copy of the stereo network on SESSION's own pairs (no ground truth; resumable, cached).
+
+    build-gt uses the adapted weights when [gt] adapt is on; settings are in [adapt].
+    """
+    import torch
+
+    from ..gt.adapt import adapt_session, network_of
+    from ..gt.build import buildable_pairs
+    from ..stereo.backends import get_backend
+
+    if threads:
+        torch.set_num_threads(threads)
+    model = model or session.config.gt.stereo_model
+    network = network_of(get_backend(model, device))
+    if network is None:
+        raise click.UsageError(f"--model {model}: adaptation needs a network (shipped, fused or a checkpoint), not SGBM.")
+    result = adapt_session(session, network, buildable_pairs(session), force=force, progress=progress)
+    summary = {"weights": session.rel(result.path), "key": result.key, "pairs": result.pairs, "reused": result.reused,
+               "seconds": round(result.seconds, 1), "base": model}
+    if as_json:
+        emit_json(summary)
+    else:
+        how = "reused" if result.reused else f"adapted on {len(result.pairs)} pairs in {result.seconds:.0f} s"
+        click.echo(f"{summary['weights']} ({how})")

@@ -19,7 +19,6 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..calib.rectify import load_maps
 from ..calib.session_stage import load_calibration
 from ..config import differs_from_defaults
 from ..errors import DcdpError, SessionError
@@ -27,14 +26,11 @@ from ..fsutil import atomic_path, provenance, sha256_file
 from ..session import Session
 from ..shards import ShardReader, ShardWriter
 from .backproject import sign_method_error
-from .pair import Geometry, GtSample, build_pair
+from .adapt import network_of
+from .pair import GtSample, build_pair, load_geometry
 
 Say = Callable[[str], None]
 SAMPLE_KEYS = ("rgb", "dp_left", "dp_right", "disparity", "inv_depth", "mask", "confidence")
-
-
-def load_geometry(session: Session) -> Geometry:
-    return Geometry(load_calibration(session), load_maps(session.out_dir / "maps_full.npz"))
 
 
 def pair_key(session: Session, pair_id: str, method: str, model: str) -> str:
@@ -53,6 +49,17 @@ def pair_key(session: Session, pair_id: str, method: str, model: str) -> str:
         "dp": dataclasses.asdict(session.config.dp),
     }
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
+
+
+def buildable_pairs(session: Session, rejected: set[str] | None = None) -> list[str]:
+    """The complete scene pairs not rejected in review; SessionError when there are none."""
+    rejected = rejected_pairs(session) if rejected is None else rejected
+    ids = [pid for pid in session.complete_pairs("scenes") if pid not in rejected]
+    if not ids:
+        if rejected:
+            raise SessionError(f"every scene pair of {session.root} is rejected in review (`dcdp annotate`); nothing to build.")
+        raise SessionError(f"{session.root} has no complete scene pairs to build (capture or simulate some first).")
+    return ids
 
 
 def rejected_pairs(session: Session) -> set[str]:
@@ -97,7 +104,7 @@ def _init_worker(root: str, model: str, device: str, backend: Any = None) -> Non
     session = Session(Path(root))
     if backend is None:
         backend = get_backend(model, device, flip_check=session.config.gt.flip_check)
-    _WORKER.update(session=session, geometry=load_geometry(session), backend=backend)
+    _WORKER.update(session=session, geometry=load_geometry(session), backend=backend, identity=backend.identity)
 
 
 def _process(pair_id: str, method: str, key: str) -> dict[str, Any]:
@@ -108,6 +115,7 @@ def _process(pair_id: str, method: str, key: str) -> dict[str, Any]:
         return {"pair_id": pair_id, "error": str(exc)}
     entry = session.manifest().pairs("scenes").get(pair_id, {})
     meta = {k: entry[k] for k in ("focus_m", "sync_offset_ms", "captured", "source", "flags", "exif") if k in entry}
+    meta["stereo_identity"] = _WORKER["identity"]  # which weights built this pair (adapted ones included)
     row_offset = result.stereo.row_offset.as_dict() if result.stereo.row_offset else None
     if row_offset is not None:
         meta["row_offset"] = row_offset  # what row alignment measured and did (goes into the shard)
@@ -136,22 +144,25 @@ def build_session(
     from ..stereo.backends import get_backend
 
     backend = get_backend(model, device, flip_check=cfg.gt.flip_check)  # e.g. no shipped weights: one sentence, first
-    identity = backend.identity
-    flip = bool(getattr(backend, "flip_check", False))  # SGBM has none
     rejected = rejected_pairs(session)  # `dcdp annotate` rejections: left out of the shards, files kept
-    ids = [pid for pid in session.complete_pairs("scenes") if pid not in rejected]
+    ids = buildable_pairs(session, rejected)
     inventory = session.inventory()
-    if not ids:
-        if rejected:
-            raise SessionError(f"every scene pair of {session.root} is rejected in review (`dcdp annotate`); nothing to build.")
-        raise SessionError(f"{session.root} has no complete scene pairs to build (capture or simulate some first).")
+    spec, adapted = model, None
+    if cfg.gt.adapt:  # the network fine-tuned on this session's pairs first (cached: gt/adapt.py)
+        from .adapt import adapt_backend, backend_spec
+
+        backend, adapted = adapt_backend(session, backend, ids, progress=say)
+        spec = backend_spec(backend, adapted.path)
+    identity = backend.identity
+    flip = bool(getattr(network_of(backend), "flip_check", False))  # SGBM has none
     todo, keys = [], {}
     for pid in ids:
         keys[pid] = pair_key(session, pid, method, identity)
         if force or _stored_key(_pair_path(session, pid)) != keys[pid]:
             todo.append(pid)
     say(f"build-gt: {len(ids)} scene pairs, {len(ids) - len(todo)} already built, backend {model}"
-        + (" (with the flip check)" if flip else "") + f", back-projection {method}"
+        + (" (with the flip check)" if flip else "") + (f", adapted ({session.rel(adapted.path)})" if adapted else "")
+        + f", back-projection {method}"
         + (f", {len(rejected)} rejected in review left out" if rejected else ""))
     changed = differs_from_defaults(cfg.gt)
     if changed:
@@ -162,15 +173,17 @@ def build_session(
         m.set_stage("build-gt", "running", pairs=len(ids))
     if todo:
         if workers <= 1:
-            _init_worker(str(session.root), model, device, backend)  # the weights are loaded once
+            _init_worker(str(session.root), spec, device, backend)  # the weights are loaded once
             results = (_process(pid, method, keys[pid]) for pid in todo)
             _collect(results, len(todo), failures, say)
         else:
-            with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(str(session.root), model, device)) as pool:
+            with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(str(session.root), spec, device)) as pool:
                 futures = [pool.submit(_process, pid, method, keys[pid]) for pid in todo]
                 _collect((f.result() for f in as_completed(futures)), len(todo), failures, say)
     built = [pid for pid in ids if pid not in failures]
-    shards = write_shards(session, built, keys, method, model, say)
+    stereo = {"stereo_model": model, "stereo_identity": identity,
+              "stereo_adapted": session.rel(adapted.path) if adapted else ""}
+    shards = write_shards(session, built, keys, method, stereo, say)
     summary = {
         "pairs": len(ids),
         "built": len(built),
@@ -180,7 +193,7 @@ def build_session(
         "rejected": sorted(rejected),
         "shards": [session.rel(p) for p in shards],
         "backproject": method,
-        "stereo_model": model,
+        **stereo,
         "flip_check": flip,
         "gt_not_default": {k: {"value": v, "default": d} for k, (v, d) in changed.items()},
         "sign_vs_exact_px": sign_method_error(
@@ -209,7 +222,7 @@ def _collect(results, total: int, failures: dict[str, str], say: Say) -> None:
             say(f"  [{n}/{total}] pair {res['pair_id']}: {100 * res['valid_fraction']:.1f}% of pixels with ground truth{aligned}")
 
 
-def _shard_attrs(session: Session, first: Path, method: str, model: str, pair_keys: dict[str, str]) -> dict[str, Any]:
+def _shard_attrs(session: Session, first: Path, method: str, stereo: dict[str, str], pair_keys: dict[str, str]) -> dict[str, Any]:
     cfg = session.config
     calib = load_calibration(session)
     with np.load(first) as data:
@@ -229,12 +242,12 @@ def _shard_attrs(session: Session, first: Path, method: str, model: str, pair_ke
         "f_rect_px": float(P1[0, 0]),
         "crop_px": cfg.gt.crop_px,
         "backproject": method,
-        "stereo_model": model,
+        **stereo,  # stereo_model (as asked), stereo_identity (the weights' hash), stereo_adapted (their file)
         "pair_keys": pair_keys,
     }
 
 
-def write_shards(session: Session, ids: list[str], keys: dict[str, str], method: str, model: str, say: Say) -> list[Path]:
+def write_shards(session: Session, ids: list[str], keys: dict[str, str], method: str, stereo: dict[str, str], say: Say) -> list[Path]:
     """Group built pairs into shards of ``[shards] samples_per_shard``; unchanged shards are kept."""
     per = session.config.shards.samples_per_shard
     out = session.out_dir / "shards"
@@ -251,7 +264,7 @@ def write_shards(session: Session, ids: list[str], keys: dict[str, str], method:
             except DcdpError:
                 pass  # unreadable: rewrite it
         first = _pair_path(session, group[0])
-        attrs = _shard_attrs(session, first, method, model, {pid: keys[pid] for pid in group})
+        attrs = _shard_attrs(session, first, method, stereo, {pid: keys[pid] for pid in group})
         with np.load(first) as data:
             h, w = data["sample_mask"].shape
         with ShardWriter(path, "rgbdpd", (h, w), attrs, optional=("disparity", "confidence")) as writer:

@@ -72,6 +72,14 @@ class Geometry:
         return self._backproject[method]
 
 
+def load_geometry(session: Session) -> Geometry:
+    """The session's calibration.json and full-resolution maps (calibrate has run: else one sentence)."""
+    from ..calib.rectify import load_maps
+    from ..calib.session_stage import load_calibration
+
+    return Geometry(load_calibration(session), load_maps(session.out_dir / "maps_full.npz"))
+
+
 @dataclass(frozen=True)
 class PairInputs:
     """What one scene pair's ground truth is made from (all arrays as read, original planes)."""

@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from ..config import GtConfig
+from ..errors import DcdpError
 from ..stereo.backends import DisparityBackend
 from .confidence import confident_mask
 from .row_align import RowOffset, align_right_rows, measure_row_offset
@@ -87,6 +88,39 @@ def to_stereo_scale(img: np.ndarray, scale: float) -> np.ndarray:
     return cv2.resize(img, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC)
 
 
+@dataclass(frozen=True)
+class StereoInputs:
+    """A rectified pair as the backend sees it: rows aligned, at the stereo scale."""
+
+    left: np.ndarray  # (h, w[, 3]) at the stereo scale
+    right: np.ndarray
+    scale: float
+    max_disp: int  # search range at the stereo scale, a multiple of 16
+    full_size: tuple[int, int]  # (W, H) of the rectified input
+    row_offset: RowOffset | None
+
+
+def stereo_inputs(
+    rect_left: np.ndarray, rect_right: np.ndarray, gt: GtConfig, *, max_disp_px: float, row_align_scale: float = 0.5
+) -> StereoInputs:
+    """Row alignment ([gt] row_align) and the stereo scale, as build-gt applies them to a rectified pair.
+
+    ``max_disp_px``: the largest disparity to search, in full-resolution px (the search at the stereo
+    scale is a multiple of 16 covering it). ``row_align_scale``: resolution of the row-offset matching.
+    """
+    if rect_left.shape[:2] != rect_right.shape[:2]:
+        h, w = rect_left.shape[:2]
+        raise DcdpError(f"left and right images differ in size ({w}x{h} vs {rect_right.shape[1]}x{rect_right.shape[0]}).")
+    size = (rect_left.shape[1], rect_left.shape[0])
+    row_offset = None
+    if gt.row_align:  # the rows a rig leaves misaligned, taken out before stereo (gt/row_align.py)
+        row_offset = measure_row_offset(rect_left, rect_right, gt.row_align_min_px, scale=row_align_scale)
+        rect_right = align_right_rows(rect_right, row_offset)
+    s = stereo_scale(gt, size)
+    max_disp = max(16, int(math.ceil(max_disp_px * s / 16.0)) * 16)
+    return StereoInputs(to_stereo_scale(rect_left, s), to_stereo_scale(rect_right, s), s, max_disp, size, row_offset)
+
+
 def rectified_stereo(
     rect_left: np.ndarray,
     rect_right: np.ndarray,
@@ -96,28 +130,20 @@ def rectified_stereo(
     max_disp_px: float,
     row_align_scale: float = 0.5,
 ) -> RectifiedStereo:
-    """Disparity and trust mask of a rectified pair by build-gt's rules (module docstring).
+    """Disparity and trust mask of a rectified pair (H, W[, 3]) by build-gt's rules (module docstring);
+    arguments as :func:`stereo_inputs`."""
+    return stereo_on(stereo_inputs(rect_left, rect_right, gt, max_disp_px=max_disp_px, row_align_scale=row_align_scale),
+                     backend, gt)
 
-    rect_left, rect_right: (H, W[, 3]) of one size, full resolution. ``max_disp_px``: the largest
-    disparity to search, in full-resolution px (the search at the stereo scale is a multiple of 16
-    covering it). ``row_align_scale``: resolution of the matching that measures the row offset.
-    """
-    if rect_left.shape[:2] != rect_right.shape[:2]:
-        h, w = rect_left.shape[:2]
-        raise ValueError(f"rectified views differ in size ({w}x{h} vs {rect_right.shape[1]}x{rect_right.shape[0]})")
-    size = (rect_left.shape[1], rect_left.shape[0])
-    row_offset = None
-    if gt.row_align:  # the rows a rig leaves misaligned, taken out before stereo (gt/row_align.py)
-        row_offset = measure_row_offset(rect_left, rect_right, gt.row_align_min_px, scale=row_align_scale)
-        rect_right = align_right_rows(rect_right, row_offset)
-    s = stereo_scale(gt, size)
-    left_s, right_s = to_stereo_scale(rect_left, s), to_stereo_scale(rect_right, s)
-    max_disp = max(16, int(math.ceil(max_disp_px * s / 16.0)) * 16)
-    disp_small, conf_backend = backend.disparity(left_s, right_s, max_disp)
-    conf_small, trusted_small = confident_mask(conf_backend, left_s, gt, scale=s, lr_sigma_px=backend.lr_sigma_px)
+
+def stereo_on(inputs: StereoInputs, backend: DisparityBackend, gt: GtConfig) -> RectifiedStereo:
+    """The backend on prepared inputs, its trust mask, and the disparity back on the full rectified grid."""
+    s, size = inputs.scale, inputs.full_size
+    disp_small, conf_backend = backend.disparity(inputs.left, inputs.right, inputs.max_disp)
+    conf_small, trusted_small = confident_mask(conf_backend, inputs.left, gt, scale=s, lr_sigma_px=backend.lr_sigma_px)
     disp = upsample_disparity(disp_small.astype(np.float32), size, s)
     near = cv2.INTER_NEAREST
     trusted = cv2.resize(trusted_small.astype(np.uint8), size, interpolation=near) > 0
     return RectifiedStereo(disparity=disp, trusted=trusted, confidence=cv2.resize(conf_small, size, interpolation=near),
                            disp_small=disp_small.astype(np.float32), conf_small=conf_small, scale=s,
-                           max_disp_small_px=max_disp, row_offset=row_offset)
+                           max_disp_small_px=inputs.max_disp, row_offset=inputs.row_offset)

@@ -1,6 +1,6 @@
 """One constructor for every disparity backend dcdp offers (build-gt and `dcdp disparity` use it).
 
-    get_backend("sgbm" | "sgbm-raw" | "shipped" | PATH, device="cpu").disparity(left, right, max_disp)
+    get_backend("sgbm" | "sgbm-raw" | "shipped" | PATH | "fused[:PATH]", device="cpu").disparity(left, right, max_disp)
         -> (disparity (H, W) float32 >= 0, dense and finite; confidence (H, W) float32 in [0, 1])
 """
 
@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -72,11 +72,12 @@ class SgbmBackend:
 
 @dataclass
 class NetworkBackend:
-    path: Path
+    path: Path | None
     device: str = "cpu"
     strip_pixels: float = 4e6
     iters: tuple[int, ...] | None = None  # (N8, N4[, N2]) refinement steps; None: the checkpoint's config
     flip_check: bool = False  # a third pass on the upside-down pair (infer.predict): mean disparity, stricter confidence
+    model: Any = None  # a network in memory (an adapted copy); None: loaded from ``path``
     name: str = field(init=False)
     lr_sigma_px: float = field(default=1.0, init=False)  # confidence = exp(-|dL - dR| / lr_sigma_px); set from infer
 
@@ -85,17 +86,31 @@ class NetworkBackend:
         from .infer import LR_SIGMA_PX
 
         self.lr_sigma_px = LR_SIGMA_PX
-        self.model = load_model(self.path)
-        self.name = f"{self.model.cfg.name}:{self.path}"
+        if self.model is None:
+            self.model = load_model(self.path)
+        self.name = f"{self.model.cfg.name}:{self.path if self.path is not None else 'in memory'}"
         self.model.to(torch_device(self.device))
 
     @property
     def identity(self) -> str:
         """What its results depend on: the weights' content, not their path (new shipped weights rebuild)."""
-        from ..fsutil import sha256_file
-
         steps = "" if self.iters is None else ":iters" + ",".join(map(str, self.iters))
-        return f"{self.model.cfg.name}:sha256:{sha256_file(self.path)}{steps}" + (":flip" if self.flip_check else "")
+        return f"{self.model.cfg.name}:sha256:{self.weights_sha256}{steps}" + (":flip" if self.flip_check else "")
+
+    @property
+    def weights_sha256(self) -> str:
+        """The weights file's hash, or (a network in memory) the hash of its state dict's bytes."""
+        if self.path is not None:
+            from ..fsutil import sha256_file
+
+            return sha256_file(self.path)
+        import hashlib
+
+        h = hashlib.sha256()
+        for k, v in sorted(self.model.state_dict().items()):
+            h.update(k.encode())
+            h.update(v.detach().cpu().contiguous().numpy().tobytes())
+        return h.hexdigest()
 
     def disparity(self, left: np.ndarray, right: np.ndarray, max_disp: int = 256) -> tuple[np.ndarray, np.ndarray]:
         from .infer import predict
@@ -108,8 +123,9 @@ class NetworkBackend:
 
 def get_backend(
     model: str = "shipped", device: str = "cpu", iters: tuple[int, ...] | None = None, flip_check: bool = False
-) -> SgbmBackend | NetworkBackend:
-    """``sgbm`` (SGBM + WLS), ``sgbm-raw`` (no WLS), ``shipped`` (bundled weights) or a checkpoint path.
+) -> DisparityBackend:
+    """``sgbm`` (SGBM + WLS), ``sgbm-raw`` (no WLS), ``shipped`` (bundled weights), a checkpoint path,
+    or ``fused`` / ``fused:PATH`` (SGBM and that network together, stereo/fused.py).
 
     ``iters`` (N8, N4[, N2]): a network's refinement steps per level (None: its checkpoint's).
     ``flip_check``: a network's third, upside-down pass (infer.predict); SGBM ignores it.
@@ -120,6 +136,15 @@ def get_backend(
         return SgbmBackend(wls=True)
     if model == "sgbm-raw":
         return SgbmBackend(wls=False, name="sgbm-raw")
+    if model == "fused" or model.startswith("fused:"):
+        from .fused import FusedBackend
+
+        return FusedBackend(network_backend(model.partition(":")[2] or "shipped", device, iters, flip_check))
+    return network_backend(model, device, iters, flip_check)
+
+
+def network_backend(model: str, device: str = "cpu", iters: tuple[int, ...] | None = None, flip_check: bool = False) -> NetworkBackend:
+    """``shipped`` or a checkpoint path -> the network backend."""
     if model == "shipped":
         path = shipped_weights()
         if path is None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 import torch
 
 from dcdp_capture.imageio import read_image, write_image
@@ -68,11 +69,11 @@ def test_disparity_iters_reach_the_network(tmp_path, run_cli):
         assert res.exit_code == 0, res.output
         assert json.loads(res.stdout)["iters"] == list(iters)
         outs[iters] = np.load(tmp_path / f"{text}.npy")
-        expected, _ = predict(model, read_image(left), read_image(right), 48, iters=iters)
+        expected, _ = predict(model, read_image(left), read_image(right), 48, iters=iters, flip_check=True)  # [gt] flip_check
         np.testing.assert_array_equal(outs[iters], expected)
     assert np.abs(outs[(2, 2, 2)] - outs[(2, 2, 0)]).max() > 0.01
     res = run_cli("disparity", left, right, "--out", tmp_path / "s.npy", "--model", "sgbm", "--iters", "8,4")
-    assert res.exit_code != 0 and "apply to the network" in res.output
+    assert res.exit_code == 2 and "applies to the network" in res.output
     res = run_cli("disparity", left, right, "--out", tmp_path / "s.npy", "--iters", "8")
     assert res.exit_code == 2 and "two or three counts" in res.output
 
@@ -82,11 +83,13 @@ def test_disparity_flip_check_reaches_the_network(tmp_path, run_cli):
     from dcdp_capture.stereo.infer import predict
 
     left, right = _pair_files(tmp_path)
-    res = run_cli("disparity", left, right, "--out", tmp_path / "f.npy", "--max-disp", 48, "--flip-check", "--json")
-    assert res.exit_code == 0, res.output
-    assert json.loads(res.stdout)["flip_check"] is True
-    expected, _ = predict(get_backend("shipped").model, read_image(left), read_image(right), 48, flip_check=True)
-    np.testing.assert_array_equal(np.load(tmp_path / "f.npy"), expected)
+    model = get_backend("shipped").model
+    for flag, flip in (("--flip-check", True), ("--no-flip-check", False)):
+        res = run_cli("disparity", left, right, "--out", tmp_path / f"{flip}.npy", "--max-disp", 48, flag, "--json")
+        assert res.exit_code == 0, res.output
+        assert json.loads(res.stdout)["flip_check"] is flip
+        expected, _ = predict(model, read_image(left), read_image(right), 48, flip_check=flip)
+        np.testing.assert_array_equal(np.load(tmp_path / f"{flip}.npy"), expected)
     res = run_cli("disparity", left, right, "--out", tmp_path / "s.npy", "--model", "sgbm", "--flip-check")
     assert res.exit_code == 2 and "applies to the network" in res.output
 
@@ -123,3 +126,42 @@ def test_stereo_synth_then_train_from_the_folder(tmp_path, run_cli):
     res = run_cli("stereo", "train", "--data", "nonsense", "--out", tmp_path / "run2", "--steps", 1)
     assert res.exit_code == 2 and "unknown training data" in res.output
     assert not (tmp_path / "run2").exists()  # nothing half-made left behind
+
+
+def test_disparity_mask_is_build_gts_trust_rule(tmp_path, run_cli):
+    from dcdp_capture.config import GtConfig
+    from dcdp_capture.gt.rectified import rectified_stereo
+    from dcdp_capture.stereo.backends import get_backend
+
+    left, right = _pair_files(tmp_path)
+    res = run_cli("disparity", left, right, "--out", tmp_path / "d.npy", "--mask", tmp_path / "m.npy", "--max-disp", 48, "--json")
+    assert res.exit_code == 0, res.output
+    mask = np.load(tmp_path / "m.npy")
+    assert mask.shape == (64, 96) and mask.dtype == np.uint8 and set(np.unique(mask)) <= {0, 1}
+    expected = rectified_stereo(read_image(left), read_image(right), get_backend("shipped", flip_check=True), GtConfig(), max_disp_px=48)
+    np.testing.assert_array_equal(mask, expected.trusted.astype(np.uint8))
+    np.testing.assert_array_equal(np.load(tmp_path / "d.npy"), expected.disparity)
+    assert json.loads(res.stdout)["trusted_fraction"] == pytest.approx(expected.trusted_fraction, abs=1e-4)
+
+
+def test_disparity_adapt_fine_tunes_on_the_pair(tmp_path, run_cli, sessions_root):
+    """--adapt with a session's [adapt] settings (two steps here): the answer changes, the weights file does not."""
+    from dcdp_capture.stereo.backends import shipped_weights
+
+    left, right = _pair_files(tmp_path)
+    before = shipped_weights().read_bytes()  # a trained network (a random one may answer 0 everywhere)
+    res = run_cli("session", "new", "s1")
+    assert res.exit_code == 0, res.output
+    toml = sessions_root / "s1" / "session.toml"
+    toml.write_text(toml.read_text().replace("steps = 200", "steps = 2").replace("crop_w = 320", "crop_w = 64")
+                    .replace("crop_h = 256", "crop_h = 48"))
+    common = ("--max-disp", 48, "--no-flip-check", "--json")
+    plain = run_cli("disparity", left, right, "--out", tmp_path / "p.npy", *common)
+    adapted = run_cli("disparity", left, right, "--out", tmp_path / "a.npy", "--adapt", "--session", "s1", *common)
+    assert plain.exit_code == 0 and adapted.exit_code == 0, adapted.output
+    info = json.loads(adapted.stdout)
+    assert info["adapted"] is True and "step 2/2" in adapted.stderr and "in memory" in info["model"]
+    assert not np.array_equal(np.load(tmp_path / "p.npy"), np.load(tmp_path / "a.npy"))
+    assert shipped_weights().read_bytes() == before
+    res = run_cli("disparity", left, right, "--out", tmp_path / "s.npy", "--model", "sgbm", "--adapt")
+    assert res.exit_code == 2 and "applies to the network" in res.output

@@ -1,0 +1,76 @@
+"""Stereo on one rectified pair by build-gt's rules (gt/rectified.py), on arrays alone."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from dcdp_capture.config import GtConfig
+from dcdp_capture.errors import DcdpError
+from dcdp_capture.gt.rectified import rectified_stereo, stereo_inputs, stereo_scale
+
+
+class ConstantBackend:
+    """Answers disparity ``d_px`` (in px of what it is given) everywhere, confidence 1; records its inputs."""
+
+    name = identity = "constant"
+    lr_sigma_px = 1.0
+
+    def __init__(self, d_px: float):
+        self.d_px, self.seen = d_px, []
+
+    def disparity(self, left, right, max_disp=256):
+        self.seen.append((left.shape, right.copy(), max_disp))
+        return np.full(left.shape[:2], self.d_px, np.float32), np.ones(left.shape[:2], np.float32)
+
+
+def _texture(h: int, w: int, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    noise = cv2.GaussianBlur(rng.uniform(0, 255, (h, w)).astype(np.float32), (0, 0), 1.5)
+    return np.repeat(np.clip(noise * 2 - 128, 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+
+
+@pytest.mark.parametrize("scale", [0.5, 1.0, 2.0])
+def test_disparity_comes_back_in_full_resolution_px(scale):
+    left = _texture(96, 128)
+    backend = ConstantBackend(3.0)
+    gt = GtConfig(row_align=False, stereo_scale=scale, stereo_max_mpx=0.0)
+    out = rectified_stereo(left, left.copy(), backend, gt, max_disp_px=40)
+    (shape, _, max_disp), = backend.seen
+    assert shape[:2] == (round(96 * scale), round(128 * scale)) and out.scale == scale
+    assert max_disp % 16 == 0 and max_disp >= 40 * scale  # the search at the stereo scale covers 40 full-res px
+    assert out.disparity.shape == (96, 128) and np.allclose(out.disparity, 3.0 / scale)
+    assert out.trusted.all() and out.trusted_fraction == 1.0 and out.row_offset is None
+
+
+def test_the_scale_is_raised_up_to_stereo_max_scale_within_the_pixel_budget():
+    gt = GtConfig(stereo_max_scale=2.0)  # stereo_max_mpx 3: a 0.37 MP pair may double
+    assert stereo_scale(gt, (741, 500)) == 2.0
+    assert stereo_scale(gt, (2000, 1500)) == 1.0 and stereo_scale(gt, (4000, 3000)) == 0.5
+    assert stereo_scale(GtConfig(), (741, 500)) == 1.0  # the default: never enlarged
+
+
+def test_rows_are_aligned_before_the_backend_sees_the_pair():
+    from skimage.data import stereo_motorcycle
+
+    left = stereo_motorcycle()[0]
+    M = np.array([[1.0, 0.0, -6.0], [0.0, 1.0, 2.0]])  # 6 px disparity, right view 2 px lower
+    right = cv2.warpAffine(left, M, (left.shape[1], left.shape[0]), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    backend = ConstantBackend(6.0)
+    inputs = stereo_inputs(left, right, GtConfig(), max_disp_px=32, row_align_scale=1.0)
+    assert inputs.row_offset.applied and inputs.row_offset.coef[0] == pytest.approx(-2.0, abs=0.1)
+    out = rectified_stereo(left, right, backend, GtConfig(), max_disp_px=32, row_align_scale=1.0)
+    seen_right = backend.seen[0][1]
+    unshifted = np.array([[1.0, 0.0, -6.0], [0.0, 1.0, 0.0]])
+    expect = cv2.warpAffine(left, unshifted, (left.shape[1], left.shape[0]), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    inner = (slice(20, -20), slice(20, -20))
+    assert np.abs(seen_right[inner].astype(float) - expect[inner]).mean() < 3.0  # rows back in place
+    assert out.row_offset.applied
+    off = stereo_inputs(left, right, GtConfig(row_align=False), max_disp_px=32)
+    assert off.row_offset is None and np.array_equal(off.right, right)
+
+
+def test_views_of_different_sizes_are_refused():
+    with pytest.raises(DcdpError, match="differ in size"):
+        stereo_inputs(_texture(32, 48), _texture(32, 40), GtConfig(), max_disp_px=16)
