@@ -44,6 +44,18 @@ class UserError(click.ClickException):
     exit_code = 2
 
 
+def one_sentence(exc: DcdpError) -> str:
+    """The error's own sentence; a DcdpError re-raised from a DataLoader worker carries the worker's
+    traceback in its message ("Caught ShardError in DataLoader worker ... Original Traceback"), whose
+    last line is the original error: keep that."""
+    text = str(exc)
+    if "Original Traceback" not in text:
+        return text
+    last = [line for line in text.strip().splitlines() if line.strip()][-1]
+    prefix = f"{type(exc).__module__}.{type(exc).__qualname__}: "
+    return last[len(prefix):] if last.startswith(prefix) else last
+
+
 class LazyGroup(click.Group):
     """Imports a command's module on first use, so ``dcdp --help`` stays fast (no torch)."""
 
@@ -62,7 +74,7 @@ class LazyGroup(click.Group):
         try:
             return super().invoke(ctx)
         except DcdpError as exc:
-            raise UserError(str(exc)) from None
+            raise UserError(one_sentence(exc)) from None
         except KeyboardInterrupt:
             click.echo("\ninterrupted: finished work is kept; run the same command again to resume.", err=True)
             sys.exit(130)

@@ -126,6 +126,7 @@ class AdaptConfig:
     batch: int = _opt(2, "crops per step", min=1)
     crop_w: int = _opt(320, "crop width at the stereo scale (a multiple of 8)", min=16)
     crop_h: int = _opt(256, "crop height at the stereo scale (a multiple of 8)", min=16)
+    augment: bool = _opt(False, "crops with the training augmentation (photometric, vertical jitter, eraser patches); off: plain crops")
     photometric_weight: float = _opt(0.0, "weight of the SSIM + L1 reconstruction of the left view from the right", min=0.0)
     smoothness_weight: float = _opt(0.0, "weight of the edge-aware smoothness term", min=0.0)
     seed: int = _opt(0, "crops and augmentation are a pure function of (seed, step)", min=0)

@@ -37,7 +37,7 @@ from .fsutil import atomic_write_json, now_iso
 FORMAT = "dcdp-manifest"
 VERSION = 1
 KINDS = ("calib", "scenes")
-STAGE_STATUSES = ("running", "done", "failed")
+STAGE_STATUSES = ("running", "done", "failed", "interrupted")  # interrupted: found running by the next writer (locks.py)
 
 
 def format_pair_id(number: int) -> str:

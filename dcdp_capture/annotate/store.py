@@ -28,6 +28,7 @@ from ..fsutil import now_iso, sha256_file
 from ..imageio import read_image, write_image
 from ..session import Session
 from .grid import WorkGrid
+from ..locks import writes_session
 
 STATUSES = ("unseen", "accepted", "masked", "rejected")
 NO_MASK = "none"
@@ -81,6 +82,7 @@ def load_work_mask(session: Session, pair_id: str, grid: WorkGrid) -> tuple[np.n
     return grid.shrink_any(full), etag
 
 
+@writes_session("annotate", wait_s=10.0)
 def save_work_mask(session: Session, pair_id: str, grid: WorkGrid, work: np.ndarray, base_etag: str) -> dict[str, Any]:
     """Write the page's (h, w) working mask to masks/NNNN.png at full resolution; see module doc.
 

@@ -25,6 +25,7 @@ from .pipeline import calibrate_images, calibration_dict
 from .rectify import load_maps, remap, save_maps
 from .residual import assess, pair_residual
 from .stereo import CalibrationError
+from ..locks import writes_session
 
 Say = Callable[[str], None]
 
@@ -58,6 +59,7 @@ def _maps_ok(path: Path) -> bool:
         return False
 
 
+@writes_session("calibrate")
 def calibrate_session(session: Session, *, force: bool = False, report: bool = True, progress: Say | None = None) -> dict[str, Any]:
     """Calibrate a session; returns calibration.json's document (plus "skipped")."""
     say = progress or _quiet
@@ -175,6 +177,7 @@ def _preview(left: np.ndarray, right: np.ndarray, width: int = 1600) -> np.ndarr
     return small
 
 
+@writes_session("rectify")
 def rectify_session(session: Session, *, force: bool = False, full: bool = False, progress: Say | None = None) -> dict[str, Any]:
     """Rectify every scene pair, measure its residual misalignment, flag pairs and drift."""
     say = progress or _quiet

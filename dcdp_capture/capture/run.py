@@ -218,7 +218,13 @@ class Capture:
     # ------------------------------------------------------------------ the run
 
     def run(self, target: int) -> CaptureResult:
-        """Capture until the session holds ``target`` pairs of this kind."""
+        """Capture until the session holds ``target`` pairs of this kind (holding the session's writer lock)."""
+        from ..locks import session_writer
+
+        with session_writer(self.session.root, "capture"):
+            return self._run(target)
+
+    def _run(self, target: int) -> CaptureResult:
         result = CaptureResult(self.kind, target)
         result.recovered = reconcile(self.session)
         for kind, pair_id in result.recovered:

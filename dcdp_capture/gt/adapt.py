@@ -29,6 +29,7 @@ from ..stereo.adapt import AdaptPair, adapt, proxy_labels
 from ..stereo.backends import DisparityBackend, NetworkBackend
 from .pair import load_geometry
 from .rectified import StereoInputs, stereo_inputs
+from ..locks import writes_session
 
 Say = Callable[[str], None]
 # the [gt] keys that change what the network is adapted on
@@ -95,6 +96,7 @@ def _adapt_key(session: Session, base: NetworkBackend, ids: list[str], cfg: Adap
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
 
 
+@writes_session("stereo adapt")
 def adapt_session(
     session: Session,
     base: NetworkBackend,

@@ -13,6 +13,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import zipfile
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Callable
@@ -24,10 +25,11 @@ from ..config import differs_from_defaults
 from ..errors import DcdpError, SessionError
 from ..fsutil import atomic_path, provenance, sha256_file
 from ..session import Session
-from ..shards import ShardReader, ShardWriter
+from ..shards import ShardReader, ShardWriter, checksum_problems
 from .backproject import sign_method_error
 from .adapt import network_of
 from .pair import GtSample, build_pair, load_geometry
+from ..locks import writes_session
 
 Say = Callable[[str], None]
 SAMPLE_KEYS = ("rgb", "dp_left", "dp_right", "disparity", "inv_depth", "mask", "confidence")
@@ -73,10 +75,15 @@ def _pair_path(session: Session, pair_id: str) -> Path:
 
 
 def _stored_key(path: Path) -> str | None:
+    """The key of a sound pair file; None when it is missing, truncated, or any member fails its CRC."""
     try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            if z.testzip() is not None or not {f"sample_{k}.npy" for k in SAMPLE_KEYS} <= names:
+                return None
         with np.load(path) as data:
             return str(data["key"])
-    except (OSError, KeyError, ValueError):
+    except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile):
         return None  # missing or damaged: rebuild
 
 
@@ -123,6 +130,7 @@ def _process(pair_id: str, method: str, key: str) -> dict[str, Any]:
     return {"pair_id": pair_id, "valid_fraction": result.valid_fraction, "row_offset": row_offset}
 
 
+@writes_session("build-gt")
 def build_session(
     session: Session,
     *,
@@ -183,7 +191,7 @@ def build_session(
     built = [pid for pid in ids if pid not in failures]
     stereo = {"stereo_model": model, "stereo_identity": identity,
               "stereo_adapted": session.rel(adapted.path) if adapted else ""}
-    shards = write_shards(session, built, keys, method, stereo, say)
+    shards = write_shards(session, built, keys, method, stereo, say, force=force)
     summary = {
         "pairs": len(ids),
         "built": len(built),
@@ -247,22 +255,18 @@ def _shard_attrs(session: Session, first: Path, method: str, stereo: dict[str, s
     }
 
 
-def write_shards(session: Session, ids: list[str], keys: dict[str, str], method: str, stereo: dict[str, str], say: Say) -> list[Path]:
-    """Group built pairs into shards of ``[shards] samples_per_shard``; unchanged shards are kept."""
+def write_shards(session: Session, ids: list[str], keys: dict[str, str], method: str, stereo: dict[str, str], say: Say,
+                 force: bool = False) -> list[Path]:
+    """Group built pairs into shards of ``[shards] samples_per_shard``; a shard whose pairs' keys are
+    unchanged and whose contents still match their checksums is kept (``force``: every one rewritten)."""
     per = session.config.shards.samples_per_shard
     out = session.out_dir / "shards"
     out.mkdir(parents=True, exist_ok=True)
     groups = [ids[i : i + per] for i in range(0, len(ids), per)]
     paths = [out / f"{session.name}-{k:03d}.h5" for k in range(len(groups))]
     for path, group in zip(paths, groups):
-        wanted = json.dumps({pid: keys[pid] for pid in group}, sort_keys=True)
-        if path.exists():
-            try:
-                with ShardReader(path) as r:
-                    if r.attrs.get("pair_keys") == json.loads(wanted):
-                        continue
-            except DcdpError:
-                pass  # unreadable: rewrite it
+        if path.exists() and not force and _reusable(session, path, {pid: keys[pid] for pid in group}, say):
+            continue
         first = _pair_path(session, group[0])
         attrs = _shard_attrs(session, first, method, stereo, {pid: keys[pid] for pid in group})
         with np.load(first) as data:
@@ -272,7 +276,22 @@ def write_shards(session: Session, ids: list[str], keys: dict[str, str], method:
                 with np.load(_pair_path(session, pid)) as data:
                     writer.add({k: data[f"sample_{k}"] for k in SAMPLE_KEYS}, pid, json.loads(str(data["meta"])))
         say(f"  wrote {session.rel(path)} ({len(group)} samples of {w}x{h})")
-    for stale in sorted(set(out.glob(f"{session.name}-*.h5")) - set(paths)):
+    for stale in sorted(set(out.glob(f"{session.name}-*.h5")) - set(paths)):  # glob skips hidden temp files
         os.remove(stale)  # derived data from an earlier build with more pairs; never a capture
         say(f"  removed stale shard {session.rel(stale)}")
     return paths
+
+
+def _reusable(session: Session, path: Path, pair_keys: dict[str, str], say: Say) -> bool:
+    """The shard at ``path`` holds exactly these pairs' current results, undamaged."""
+    try:
+        with ShardReader(path) as r:
+            if r.attrs.get("pair_keys") != pair_keys:
+                return False
+    except DcdpError as exc:
+        say(f"  {session.rel(path)} cannot be read ({exc}); rewriting it")
+        return False
+    problems = checksum_problems(path)
+    if problems:
+        say(f"  {session.rel(path)} is damaged ({problems[0]}); rewriting it")
+    return not problems

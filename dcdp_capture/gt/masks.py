@@ -31,6 +31,7 @@ from ..errors import ImageReadError, SessionError
 from ..fsutil import atomic_write_json, provenance, sha256_file
 from ..imageio import read_image, write_image
 from ..session import Session
+from ..locks import writes_session
 
 Say = Callable[[str], None]
 MASK_NAME = re.compile(r"^(\d{4})(?:_mask)?$", re.IGNORECASE)
@@ -95,6 +96,7 @@ def _load(path: Path, size: tuple[int, int]) -> np.ndarray:
     return exclude * np.uint8(255)
 
 
+@writes_session("masks import")
 def import_masks(session: Session, src: str | Path, *, force: bool = False, progress: Say | None = None) -> dict[str, Any]:
     """Check every mask file in ``src`` first; import them only if none has a problem.
 

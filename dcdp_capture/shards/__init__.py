@@ -4,8 +4,8 @@ The torch Dataset lives in :mod:`dcdp_capture.shards.dataset` so that reading sh
 import torch.
 """
 
-from .reader import ShardReader, verify_shard
+from .reader import ShardReader, checksum_problems, verify_shard
 from .schema import KINDS, SCHEMA_VERSION, ShardError
 from .writer import ShardWriter
 
-__all__ = ["KINDS", "SCHEMA_VERSION", "ShardError", "ShardReader", "ShardWriter", "verify_shard"]
+__all__ = ["KINDS", "SCHEMA_VERSION", "ShardError", "ShardReader", "ShardWriter", "checksum_problems", "verify_shard"]

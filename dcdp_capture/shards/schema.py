@@ -24,7 +24,8 @@ import numpy as np
 
 from ..errors import DcdpError
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: per-chunk Fletcher-32 on every dataset and a SHA-256 per dataset (attribute "sha256")
+READABLE_VERSIONS = (1, 2)  # schema 1 shards read as before, without checksums
 
 
 class ShardError(DcdpError):

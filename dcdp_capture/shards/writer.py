@@ -4,11 +4,16 @@ A shard is never seen half-written: until :meth:`ShardWriter.close` it lives und
 name, and an exception (or Ctrl-C) removes it. Chunks are one sample deep and ``chunk_hw`` wide,
 so a random crop touches few chunks; the shuffle filter goes with gzip for uint16 and floats.
 The defaults were chosen by measurement (tools/bench_shards.py, docs/shards.md).
+
+Integrity (schema 2): every chunk of the arrays carries HDF5's Fletcher-32 checksum, which HDF5 verifies on
+every read (a damaged chunk cannot be read silently), and the ``sha256`` attribute holds, per
+dataset, the SHA-256 of its samples' bytes in order, which ``verify_shard`` recomputes.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -50,6 +55,7 @@ class ShardWriter:
         self.size_hw = size_hw
         self.names = KINDS[kind] + tuple(optional)
         self.count = 0
+        self._hashes = {name: hashlib.sha256() for name in (*self.names, "pair_id", "meta")}
         self._stack = contextlib.ExitStack()
         tmp = self._stack.enter_context(atomic_path(self.path))
         self._file = self._stack.enter_context(h5py.File(tmp, "w"))
@@ -66,7 +72,7 @@ class ShardWriter:
                 filters["shuffle"] = spec.dtype.itemsize > 1  # byte shuffle helps multi-byte types only
             self._file.create_dataset(
                 name, shape=(0, h, w, *tail), maxshape=(None, h, w, *tail), dtype=spec.dtype,
-                chunks=(1, ch, cw, *tail), **filters,
+                chunks=(1, ch, cw, *tail), fletcher32=True, **filters,
             )
         text = h5py.string_dtype()
         self._file.create_dataset("pair_id", shape=(0,), maxshape=(None,), dtype=text, chunks=(64,))
@@ -82,14 +88,17 @@ class ShardWriter:
             ds = self._file[name]
             ds.resize(n + 1, axis=0)
             ds[n] = sample[name]
+            self._hashes[name].update(sample_bytes(sample[name]))
         for name, value in (("pair_id", pair_id), ("meta", json.dumps(meta or {}))):
             self._file[name].resize(n + 1, axis=0)
             self._file[name][n] = value
+            self._hashes[name].update(text_bytes(value))
         self.count += 1
 
     def close(self) -> Path:
         """Finish the file and rename it into place."""
         self._file.attrs["num_samples"] = self.count
+        self._file.attrs["sha256"] = json.dumps({name: h.hexdigest() for name, h in self._hashes.items()})
         self._stack.close()
         return self.path
 
@@ -105,3 +114,13 @@ class ShardWriter:
             self.close()
         else:
             self._stack.__exit__(exc_type, exc, tb)
+
+
+def sample_bytes(array: np.ndarray) -> bytes:
+    """What the ``sha256`` attribute hashes for one sample of an array dataset: its bytes in C order."""
+    return np.ascontiguousarray(array).tobytes()
+
+
+def text_bytes(value: str | bytes) -> bytes:
+    """... and for one entry of ``pair_id`` / ``meta``: its UTF-8 bytes."""
+    return value if isinstance(value, bytes) else value.encode()

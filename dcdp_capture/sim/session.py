@@ -20,6 +20,7 @@ from ..errors import SessionError
 from ..imageio import write_image
 from ..manifest import format_pair_id
 from .rig import SimRig, SimRigConfig
+from ..locks import writes_session
 
 _RIGS: dict[Any, SimRig] = {}  # per process: the rig (and its cached rays) is built once
 
@@ -74,6 +75,7 @@ def _job(root: str, config: SimRigConfig, kind: str, i: int, ext: str) -> dict[s
     return {"kind": kind, "pair_id": pair_id, "seconds": time.perf_counter() - t0, **extra}
 
 
+@writes_session("simulate")
 def simulate_session(session: Any, pairs: int = 20, calib_views: int = 20, rig_config: SimRigConfig | None = None,
                      image_format: str = "png", progress: Callable[[str], None] | None = None,
                      workers: int = 1, force: bool = False) -> dict[str, Any]:

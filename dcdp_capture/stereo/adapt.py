@@ -8,9 +8,9 @@ with an L1 loss over RAFT's iteration sequence, optionally plus a photometric re
 (SSIM + L1 of the right view warped by the estimate, Godard et al., CVPR 2017) and an edge-aware
 smoothness term where there is no label. Nothing of any ground truth is used.
 
-Crops are drawn with the training augmentation (stereo/augment.py: photometric changes, the
-vertical jitter that keeps the network tolerant of rectification error, eraser patches), without
-its random rescaling: the network is adapted at the scale it will run at. BatchNorm statistics stay
+Crops are plain random crops at the scale the network will run at (``[adapt] augment`` adds the
+training augmentation of stereo/augment.py, without its rescaling: photometric changes, the vertical
+jitter, eraser patches; on the real pair it adapted less in the same steps). BatchNorm statistics stay
 fixed (a batch of two crops of one scene would make poor statistics). A batch is a pure function of
 (seed, step), so an interrupted adaptation resumed from its state file ends with the same weights.
 
@@ -31,7 +31,7 @@ import torch.nn.functional as F
 
 from ..config import AdaptConfig
 from ..fsutil import atomic_path
-from .augment import AugmentConfig, augment
+from .augment import AugmentConfig, augment, random_crop
 from .model import DcdpStereo, level_iters
 from .train import sequence_loss
 
@@ -73,7 +73,8 @@ def make_adapt_batch(pairs: Sequence[AdaptPair], cfg: AdaptConfig, step: int) ->
     for j in range(cfg.batch):
         rng = np.random.default_rng([cfg.seed, step, j])
         p = pairs[int(rng.integers(len(pairs)))]
-        left, right, proxy, valid = augment(_to_float(p.left), _to_float(p.right), p.proxy, p.valid, rng, aug)
+        sample = (_to_float(p.left), _to_float(p.right), p.proxy, p.valid)
+        left, right, proxy, valid = augment(*sample, rng, aug) if cfg.augment else random_crop(*sample, cfg.crop, rng)
         out["left"].append(left.transpose(2, 0, 1))
         out["right"].append(right.transpose(2, 0, 1))
         out["proxy"].append(proxy[None])
