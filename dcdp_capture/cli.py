@@ -7,7 +7,9 @@ sentence on stderr and exit code 2; Ctrl-C says how to resume.
 
 from __future__ import annotations
 
+import errno
 import importlib
+import signal
 import sys
 
 import click
@@ -56,6 +58,21 @@ def one_sentence(exc: DcdpError) -> str:
     return last[len(prefix):] if last.startswith(prefix) else last
 
 
+# a full disk, no permission, a read-only file system: the user's to fix, not a bug
+_WRITE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS}
+
+
+def write_error(exc: OSError) -> str | None:
+    """One sentence for an OSError the user can fix (the write that failed left nothing in place:
+    fsutil.atomic_path removes its temporary file), None for any other."""
+    text = str(exc)
+    if exc.errno not in _WRITE_ERRNOS and "No space left on device" not in text:
+        return None
+    reason = exc.strerror or ("No space left on device" if "No space left" in text else text)
+    where = f" {exc.filename}" if exc.filename else ""
+    return f"cannot write{where}: {reason}; nothing half-written was kept (free space or fix the permissions, then run it again)."
+
+
 class LazyGroup(click.Group):
     """Imports a command's module on first use, so ``dcdp --help`` stays fast (no torch)."""
 
@@ -75,6 +92,11 @@ class LazyGroup(click.Group):
             return super().invoke(ctx)
         except DcdpError as exc:
             raise UserError(one_sentence(exc)) from None
+        except OSError as exc:
+            message = write_error(exc)
+            if message is None:
+                raise
+            raise UserError(message) from None
         except KeyboardInterrupt:
             click.echo("\ninterrupted: finished work is kept; run the same command again to resume.", err=True)
             sys.exit(130)
@@ -91,4 +113,10 @@ def cli() -> None:
 
 
 def main() -> None:
+    # kill -TERM stops a command as Ctrl-C does: temporary files are removed, workers are stopped
+    signal.signal(signal.SIGTERM, _terminate)
     cli(prog_name="dcdp")
+
+
+def _terminate(signum, frame) -> None:
+    raise KeyboardInterrupt

@@ -16,7 +16,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .config import BoardConfig, GtConfig, SessionConfig
-from .fsutil import atomic_write_json, provenance
+from .fsutil import atomic_write_json, outputs, provenance
 from .session import Session
 from .summary import session_summary
 
@@ -88,7 +88,7 @@ def _build_gt(session: Session, cfg: DemoConfig, say: Say) -> dict[str, Any]:
 def _train(session: Session, cfg: DemoConfig, say: Say) -> dict[str, Any]:
     from .difuse.trainer import TrainConfig, train
 
-    shards = sorted((session.out_dir / "shards").glob("*.h5"))
+    shards = outputs(session.out_dir / "shards", "*.h5")
     tcfg = TrainConfig(model="difuse", crop_wh=cfg.train_crop_wh, epochs=cfg.train_epochs, batch_size=2, seed=cfg.seed)
     result = train(shards, session.out_dir / "train", tcfg, progress=say)
     return {"model": "difuse", "epochs": result["epochs_done"], "train_samples": result["train_samples"],
@@ -98,7 +98,7 @@ def _train(session: Session, cfg: DemoConfig, say: Say) -> dict[str, Any]:
 def _eval(session: Session, cfg: DemoConfig, say: Say) -> dict[str, Any]:
     from .difuse.evaluation import evaluate
 
-    shards = sorted((session.out_dir / "shards").glob("*.h5"))
+    shards = outputs(session.out_dir / "shards", "*.h5")
     result = evaluate(session.out_dir / "train" / "best.pt", shards, session.out_dir / "eval", progress=say)
     return {"samples": result["samples"], "metrics": result["metrics"], "metrics_json": session.rel(session.out_dir / "eval" / "metrics.json")}
 

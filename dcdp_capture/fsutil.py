@@ -48,6 +48,10 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
             os.fsync(fh.fileno())
         os.chmod(tmp_path, _FILE_MODE)
         os.replace(tmp_path, path)
+    except OSError as exc:
+        if exc.filename is None and exc.errno is not None:  # a writer given a file object: name the output
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc
+        raise
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
@@ -104,3 +108,22 @@ def provenance(inputs: dict[str, str | os.PathLike] | None = None, **extra: Any)
         record["inputs_sha256"] = {role: sha256_file(p) for role, p in inputs.items()}
     record.update(extra)
     return record
+
+
+def outputs(folder: str | os.PathLike, pattern: str) -> list[Path]:
+    """Files in ``folder`` matching ``pattern``, sorted, without hidden ones: a killed run's temporary
+    files (``.NAME.XXXX.tmp.EXT``, atomic_path) match ``*.EXT`` in pathlib's glob, and are not outputs."""
+    folder = Path(folder)
+    return sorted(p for p in folder.glob(pattern) if not p.name.startswith(".")) if folder.is_dir() else []
+
+
+def remove_stale_temporaries(root: str | os.PathLike) -> list[Path]:
+    """Delete the temporary files atomic_path leaves when its process is killed (``.*.tmp*`` under
+    ``root``); callers hold the session's writer lock, so none of them belongs to a live writer."""
+    removed = []
+    for p in Path(root).rglob(".*.tmp*"):
+        if p.is_file():
+            with contextlib.suppress(OSError):
+                p.unlink()
+                removed.append(p)
+    return removed

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Iterator
 
 from .errors import SessionError
-from .fsutil import now_iso
+from .fsutil import now_iso, remove_stale_temporaries
 
 LOCK_NAME = ".writer.lock"
 _HELD: dict[tuple[Path, int], int] = {}  # (session root, thread) -> depth of nesting
@@ -85,6 +85,7 @@ def session_writer(root: str | os.PathLike, stage: str, *, wait_s: float = 0.0) 
         _HELD[key] = 1
         try:
             _repair_stages(root)
+            remove_stale_temporaries(root)  # a killed writer's half-written files; nobody else writes now
             yield
         finally:
             del _HELD[key]

@@ -19,7 +19,7 @@ from typing import Any, Iterator
 
 from .config import SessionConfig, dump_toml, load_config, load_layers
 from .errors import SessionError
-from .fsutil import atomic_write_text
+from .fsutil import atomic_write_text, outputs
 from .manifest import KINDS, Manifest
 
 SESSIONS_ENV = "DCDP_SESSIONS"
@@ -225,7 +225,7 @@ class Session:
         inv.counts["scenes/dp"] = len(dp["left"] & dp["right"])
         scene_ids = self.pair_ids_on_disk("scenes", "left")
         inv.missing_dp = sorted(scene_ids - (dp["left"] & dp["right"]))
-        inv.counts["masks"] = len(list(self.masks_dir.glob("*.png"))) if self.masks_dir.is_dir() else 0
+        inv.counts["masks"] = len(outputs(self.masks_dir, "*.png"))
         inv.counts["dropped"] = len(self.manifest().data["dropped"])
         return inv
 

@@ -161,7 +161,15 @@ class Handler(BaseHTTPRequestHandler):
         srv = self.server
         if self.headers.get("X-Dcdp-Token") != srv.token:
             return self._error(HTTPStatus.FORBIDDEN, "writes need the page's X-Dcdp-Token header (reload the page).")
-        length = int(self.headers.get("Content-Length") or 0)
+        raw = self.headers.get("Content-Length")
+        if raw is None:
+            return self._error(HTTPStatus.LENGTH_REQUIRED, "writes need a Content-Length header.")
+        try:
+            length = int(raw)
+        except ValueError:
+            length = -1
+        if length < 0:
+            return self._error(HTTPStatus.BAD_REQUEST, f"Content-Length must be a whole number of bytes >= 0, not {raw!r}.")
         if length > MAX_BODY:
             return self._error(HTTPStatus.REQUEST_ENTITY_TOO_LARGE, "request body too large.")
         body = self.rfile.read(length)

@@ -14,7 +14,7 @@ import hashlib
 import json
 import os
 import zipfile
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from pathlib import Path
 from typing import Any, Callable
 
@@ -30,6 +30,7 @@ from .backproject import sign_method_error
 from .adapt import network_of
 from .pair import GtSample, build_pair, load_geometry
 from ..locks import writes_session
+from ..workers import worker_pool
 
 Say = Callable[[str], None]
 SAMPLE_KEYS = ("rgb", "dp_left", "dp_right", "disparity", "inv_depth", "mask", "confidence")
@@ -185,7 +186,7 @@ def build_session(
             results = (_process(pid, method, keys[pid]) for pid in todo)
             _collect(results, len(todo), failures, say)
         else:
-            with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(str(session.root), spec, device)) as pool:
+            with worker_pool(workers, _init_worker, (str(session.root), spec, device)) as pool:
                 futures = [pool.submit(_process, pid, method, keys[pid]) for pid in todo]
                 _collect((f.result() for f in as_completed(futures)), len(todo), failures, say)
     built = [pid for pid in ids if pid not in failures]

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..calib.session_stage import load_calibration
 from ..errors import SessionError
-from ..fsutil import atomic_path, provenance
+from ..fsutil import atomic_path, outputs, provenance
 from ..session import Session
 
 PLY_DTYPE = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1")])
@@ -88,7 +88,7 @@ def load_built_sample(session: Session, pair_id: str) -> dict[str, Any]:
         raise SessionError(f"'{pair_id}' is not a pair id (four digits, e.g. 0001).")
     path = session.out_dir / "pairs" / f"{pair_id}.npz"
     if not path.exists():
-        known = sorted(p.stem for p in (session.out_dir / "pairs").glob("*.npz"))
+        known = [p.stem for p in outputs(session.out_dir / "pairs", "*.npz")]
         hint = f" (built pairs: {', '.join(known[:10])}{' ...' if len(known) > 10 else ''})" if known else ""
         raise SessionError(f"pair {pair_id} of {session.root} is not built{hint}; run `dcdp build-gt` first.")
     try:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,7 @@ from .schema import ARRAYS, OPTIONAL, SCHEMA_VERSION, KINDS, ShardError, check_k
 
 DEFAULT_CHUNK_HW = (64, 64)
 DEFAULT_COMPRESSION = ("gzip", 1)
+FREE_MARGIN_BYTES = 64 << 20
 
 
 class ShardWriter:
@@ -41,6 +43,7 @@ class ShardWriter:
         optional: tuple[str, ...] = (),
         chunk_hw: tuple[int, int] = DEFAULT_CHUNK_HW,
         compression: tuple[str, int | None] | None = DEFAULT_COMPRESSION,
+        fletcher32: bool = True,  # off only to measure its cost (tools/bench_shards.py --integrity)
     ):
         check_kind(kind)
         for name in optional:
@@ -72,7 +75,7 @@ class ShardWriter:
                 filters["shuffle"] = spec.dtype.itemsize > 1  # byte shuffle helps multi-byte types only
             self._file.create_dataset(
                 name, shape=(0, h, w, *tail), maxshape=(None, h, w, *tail), dtype=spec.dtype,
-                chunks=(1, ch, cw, *tail), fletcher32=True, **filters,
+                chunks=(1, ch, cw, *tail), fletcher32=fletcher32, **filters,
             )
         text = h5py.string_dtype()
         self._file.create_dataset("pair_id", shape=(0,), maxshape=(None,), dtype=text, chunks=(64,))
@@ -80,6 +83,7 @@ class ShardWriter:
 
     def add(self, sample: dict[str, np.ndarray], pair_id: str, meta: dict[str, Any] | None = None) -> None:
         check_sample(sample, self.kind, self.size_hw)
+        self._check_free_space(sum(a.nbytes for a in sample.values()))
         extra = set(sample) - set(self.names)
         if extra:
             raise ShardError(f"this shard was opened without {', '.join(sorted(extra))}; pass optional=... .")
@@ -94,6 +98,14 @@ class ShardWriter:
             self._file[name][n] = value
             self._hashes[name].update(text_bytes(value))
         self.count += 1
+
+    def _check_free_space(self, sample_bytes: int) -> None:
+        """HDF5 crashes (a segmentation fault) when the disk fills under it, so a sample is only added
+        while the disk has room for it uncompressed plus FREE_MARGIN_BYTES (its chunk caches)."""
+        free = shutil.disk_usage(self.path.parent).free
+        if free < sample_bytes + FREE_MARGIN_BYTES:
+            raise ShardError(f"{self.path}: the disk has {free / 1e6:.0f} MB free, writing the next sample needs about "
+                             f"{(sample_bytes + FREE_MARGIN_BYTES) / 1e6:.0f} MB; free some space and run the command again.")
 
     def close(self) -> Path:
         """Finish the file and rename it into place."""

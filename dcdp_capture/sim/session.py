@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any, Callable
 
 import numpy as np
@@ -21,6 +20,7 @@ from ..imageio import write_image
 from ..manifest import format_pair_id
 from .rig import SimRig, SimRigConfig
 from ..locks import writes_session
+from ..workers import worker_pool
 
 _RIGS: dict[Any, SimRig] = {}  # per process: the rig (and its cached rays) is built once
 
@@ -125,7 +125,7 @@ def simulate_session(session: Any, pairs: int = 20, calib_views: int = 20, rig_c
         for kind, i in jobs:
             record(_job(str(session.root), config, kind, i, image_format))
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with worker_pool(workers) as pool:
             futures = [pool.submit(_job, str(session.root), config, kind, i, image_format) for kind, i in jobs]
             for fut in futures:
                 record(fut.result())

@@ -135,3 +135,19 @@ def test_server_refuses_a_session_without_pairs_and_a_busy_port(built20, tmp_pat
     with serve(built20) as srv:
         with pytest.raises(SessionError, match="choose another --port"):
             make_server(built20, port=srv.server_address[1])
+
+
+def test_writes_need_a_sound_content_length(built20, serve):
+    """A negative or missing Content-Length is refused before any body is read (no unbounded read)."""
+    with serve(built20) as srv:
+        host, port = srv.server_address[:2]
+        for length, status in (("-1", 400), ("abc", 400), (None, 411)):
+            conn = http.client.HTTPConnection(host, port, timeout=10)
+            conn.putrequest("PUT", "/api/pairs/0001/mask")
+            conn.putheader("X-Dcdp-Token", srv.token)
+            if length is not None:
+                conn.putheader("Content-Length", length)
+            conn.endheaders()
+            assert conn.getresponse().status == status
+            conn.close()
+        assert not built20.mask_path("0001").exists()
