@@ -20,7 +20,7 @@ Stereo outputs are cached (``--cache``) per pair, backend and stereo scale, so v
 cost seconds. Renders are shared with tools/bench_build_gt.py (same cache folder and names).
 
     .venv/bin/python tools/probe_gt_mask.py --seed 1 [--pairs 6] [--model shipped|sgbm|truth|CKPT]
-        [--misalign-px P] [--set stereo_max_mpx=0 --set max_lr_px=1.5 ...] [--json OUT]
+        [--adapt] [--misalign-px P] [--set stereo_max_mpx=0 --set max_lr_px=1.5 ...] [--json OUT]
 """
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ def with_gt(session: Session, overrides: dict[str, str]) -> Session:
     return Overridden(session.root)
 
 
-def probe(session: Session, model: str, cache: Path, pairs: int | None) -> dict:
+def probe(session: Session, model: str, cache: Path, pairs: int | None, adapt: bool = False) -> dict:
     g = load_geometry(session)
     fb = g.f_rect_px * g.baseline_mm / 1000.0
     bins: dict[str, int] = {}
@@ -108,6 +108,10 @@ def probe(session: Session, model: str, cache: Path, pairs: int | None) -> dict:
         from dcdp_capture.stereo.backends import get_backend
 
         stereo = get_backend(model, flip_check=session.config.gt.flip_check)  # cached under its identity, not its file name
+        if adapt:  # the network fine-tuned on this session's pairs first (gt/adapt.py; cached in the session)
+            from dcdp_capture.gt.adapt import adapt_backend
+
+            stereo, _ = adapt_backend(session, stereo, session.complete_pairs("scenes"), progress=lambda m: print(m, file=sys.stderr))
         tag = f"{session.root.name}_{hashlib.sha256(stereo.identity.encode()).hexdigest()[:12]}"
         cached = CachedBackend(stereo, cache / "stereo", tag)
     for pid in session.complete_pairs("scenes")[:pairs]:
@@ -153,6 +157,7 @@ def main() -> int:
     ap.add_argument("--pairs", type=int, default=6)
     ap.add_argument("--views", type=int, default=16)
     ap.add_argument("--model", default="shipped")
+    ap.add_argument("--adapt", action="store_true", help="adapt the network to the session's pairs first ([adapt] defaults)")
     ap.add_argument("--misalign-px", type=float, default=0.0, help="scene pairs' rows off by this after calibration")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a [gt] key")
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "dcdp_bench_build_gt")
@@ -167,7 +172,7 @@ def main() -> int:
     session = sim_session(args.cache, name, size, args.pairs, args.views, args.seed, 0.05, args.misalign_px)
     session = with_gt(session, dict(kv.split("=", 1) for kv in args.set))
     out = {"session": session.root.name, "model": args.model, "gt": dataclasses.asdict(session.config.gt),
-           **probe(session, args.model, args.cache, args.pairs)}
+           "adapt": args.adapt, **probe(session, args.model, args.cache, args.pairs, adapt=args.adapt)}
     emit_json(out, args.json)
     return 0
 

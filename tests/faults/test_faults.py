@@ -45,8 +45,8 @@ def _damage(path: Path, offset_kb: int = 300, kb: int = 100) -> None:
         fh.write(np.random.default_rng(0).integers(0, 256, kb * 1024, dtype=np.uint8).tobytes())
 
 
-def test_a_damaged_shard_is_reported_and_rewritten(built, run_cli, tmp_path):
-    shard = built.root / SHARD
+def test_a_damaged_shard_is_reported_and_rewritten(built_session, run_cli, tmp_path):
+    shard = built_session.root / SHARD
     clean = tmp_path / "clean.h5"
     clean.write_bytes(shard.read_bytes())
     _damage(shard)
@@ -54,70 +54,70 @@ def test_a_damaged_shard_is_reported_and_rewritten(built, run_cli, tmp_path):
     assert res.exit_code == 1 and "damaged" in res.output and "Traceback" not in res.output
     res = run_cli("train", "--data", shard, "--out", tmp_path / "run", "--epochs", 1, "--size", "128x96")
     assert res.exit_code == 2 and "damaged shard" in res.output and "Traceback" not in res.output
-    res = run_cli("build-gt", built.root)
+    res = run_cli("build-gt", built_session.root)
     assert res.exit_code == 0 and "is damaged" in res.stderr and "rewriting it" in res.stderr
     assert verify_shard(shard) == [] and _same_shard(shard, clean)
 
 
-def test_force_rewrites_the_shards(built, run_cli):
-    shard = built.root / SHARD
+def test_force_rewrites_the_shards(built_session, run_cli):
+    shard = built_session.root / SHARD
     before = shard.stat().st_mtime_ns
-    res = run_cli("build-gt", built.root, "--force")
+    res = run_cli("build-gt", built_session.root, "--force")
     assert res.exit_code == 0 and shard.stat().st_mtime_ns != before and "wrote out/shards/sim-000.h5" in res.stderr
 
 
-def test_damaged_pair_files_are_rebuilt(built, run_cli, tmp_path):
-    shard = built.root / SHARD
+def test_damaged_pair_files_are_rebuilt(built_session, run_cli, tmp_path):
+    shard = built_session.root / SHARD
     clean = tmp_path / "clean.h5"
     clean.write_bytes(shard.read_bytes())
-    pairs = built.out_dir / "pairs"
-    (pairs / "0002.npz").write_bytes(b"")  # emptied
-    data = (pairs / "0003.npz").read_bytes()
-    (pairs / "0003.npz").write_bytes(data[: len(data) // 3])  # truncated
-    res = run_cli("build-gt", built.root, "--json")
+    pairs = built_session.out_dir / "pairs"
+    (pairs / "0001.npz").write_bytes(b"")  # emptied
+    data = (pairs / "0002.npz").read_bytes()
+    (pairs / "0002.npz").write_bytes(data[: len(data) // 3])  # truncated
+    res = run_cli("build-gt", built_session.root, "--json")
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["rebuilt_now"] == 2
     assert _same_shard(shard, clean)
 
 
-def test_a_second_writer_is_refused_with_the_holders_name_and_a_killed_holder_is_not_stale(built, run_cli):
+def test_a_second_writer_is_refused_with_the_holders_name_and_a_killed_holder_is_not_stale(built_session, run_cli):
     holder = subprocess.Popen(
         [sys.executable, "-c", "import sys, time; from dcdp_capture.locks import session_writer\n"
-         f"with session_writer({str(built.root)!r}, 'build-gt'):\n    print('held', flush=True); time.sleep(60)"],
+         f"with session_writer({str(built_session.root)!r}, 'build-gt'):\n    print('held', flush=True); time.sleep(60)"],
         stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "held"
-        res = run_cli("build-gt", built.root, "--force")
+        res = run_cli("build-gt", built_session.root, "--force")
         assert res.exit_code == 2 and f"PID {holder.pid}" in res.output and "build-gt" in res.output
         assert "Traceback" not in res.output
     finally:
         holder.kill()
         holder.wait()
-    res = run_cli("build-gt", built.root)  # the kernel released the dead holder's lock
+    res = run_cli("build-gt", built_session.root)  # the kernel released the dead holder's lock
     assert res.exit_code == 0, res.output
 
 
-def test_a_stage_left_running_by_a_killed_run_is_repaired(built, run_cli):
-    with built.update_manifest() as m:
-        m.set_stage("build-gt", "running", pairs=3)
+def test_a_stage_left_running_by_a_killed_run_is_repaired(built_session, run_cli):
+    with built_session.update_manifest() as m:
+        m.set_stage("build-gt", "running", pairs=2)
         m.set_stage("calibrate", "running")
-    res = run_cli("build-gt", built.root)
+    res = run_cli("build-gt", built_session.root)
     assert res.exit_code == 0
-    stages = Session(built.root).manifest().data["stages"]
+    stages = Session(built_session.root).manifest().data["stages"]
     assert stages["build-gt"]["status"] == "done" and stages["calibrate"]["status"] == "interrupted"
 
 
-def test_temporaries_of_a_killed_run_are_removed_and_never_taken_for_outputs(built, run_cli):
-    (built.out_dir / "pairs" / ".0001.k3j4h5.tmp.npz").write_bytes(b"half")
-    (built.out_dir / "shards" / ".sim-000.x9y8z7.tmp.h5").write_bytes(b"half")
+def test_temporaries_of_a_killed_run_are_removed_and_never_taken_for_outputs(built_session, run_cli):
+    (built_session.out_dir / "pairs" / ".0001.k3j4h5.tmp.npz").write_bytes(b"half")
+    (built_session.out_dir / "shards" / ".sim-000.x9y8z7.tmp.h5").write_bytes(b"half")
     from dcdp_capture.fsutil import outputs
 
-    assert [p.name for p in outputs(built.out_dir / "shards", "*.h5")] == ["sim-000.h5"]
-    res = run_cli("build-gt", built.root)
-    assert res.exit_code == 0 and _temporaries(built.root) == []
+    assert [p.name for p in outputs(built_session.out_dir / "shards", "*.h5")] == ["sim-000.h5"]
+    res = run_cli("build-gt", built_session.root)
+    assert res.exit_code == 0 and _temporaries(built_session.root) == []
 
 
-def test_a_full_disk_is_one_sentence_and_leaves_nothing_half_written(built, run_cli, monkeypatch):
+def test_a_full_disk_is_one_sentence_and_leaves_nothing_half_written(built_session, run_cli, monkeypatch):
     import dcdp_capture.gt.build as build
 
     real_savez = np.savez
@@ -127,20 +127,20 @@ def test_a_full_disk_is_one_sentence_and_leaves_nothing_half_written(built, run_
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(build.np, "savez", full)
-    res = run_cli("build-gt", built.root, "--force")
+    res = run_cli("build-gt", built_session.root, "--force")
     assert res.exit_code == 2 and "No space left on device" in res.output and "Traceback" not in res.output
-    assert "out/pairs/0001.npz" in res.output and _temporaries(built.root) == []
+    assert "out/pairs/0001.npz" in res.output and _temporaries(built_session.root) == []
     monkeypatch.setattr(build.np, "savez", real_savez)
     # the shard: HDF5 would crash on a full disk, so the writer checks the room first
     import dcdp_capture.shards.writer as writer
 
     monkeypatch.setattr(writer.shutil, "disk_usage", lambda p: type("U", (), {"free": 10 << 20})())
-    res = run_cli("build-gt", built.root, "--force")
+    res = run_cli("build-gt", built_session.root, "--force")
     assert res.exit_code == 2 and "MB free" in res.output and "Traceback" not in res.output
-    assert _temporaries(built.root) == [] and verify_shard(built.root / SHARD) == []  # the old shard is intact
+    assert _temporaries(built_session.root) == [] and verify_shard(built_session.root / SHARD) == []  # the old shard is intact
 
 
-def test_a_read_only_session_is_one_sentence(built, run_cli, monkeypatch):
+def test_a_read_only_session_is_one_sentence(built_session, run_cli, monkeypatch):
     import dcdp_capture.locks as locks
 
     real_open = os.open
@@ -151,7 +151,7 @@ def test_a_read_only_session_is_one_sentence(built, run_cli, monkeypatch):
         return real_open(path, flags, *a)
 
     monkeypatch.setattr(locks.os, "open", read_only)
-    res = run_cli("build-gt", built.root)
+    res = run_cli("build-gt", built_session.root)
     assert res.exit_code == 2 and "is not writable" in res.output and "Traceback" not in res.output
 
 
