@@ -20,6 +20,7 @@ from typing import Any, Iterator
 from .config import SessionConfig, dump_toml, load_config, load_layers
 from .errors import SessionError
 from .fsutil import atomic_write_text, outputs
+from .locks import writes_session
 from .manifest import KINDS, Manifest
 
 SESSIONS_ENV = "DCDP_SESSIONS"
@@ -245,6 +246,7 @@ class Session:
                 files["mask"] = p
         return files
 
+    @writes_session("session drop")
     def drop_pair(self, kind: str, pair_id: str, reason: str) -> dict[str, Any]:
         """Move a pair's files into ``dropped/KIND/`` and record it; nothing is deleted.
 
