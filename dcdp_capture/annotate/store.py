@@ -114,6 +114,7 @@ def status_of(entry: dict[str, Any] | None) -> str:
     return review["status"] if review else "unseen"
 
 
+@writes_session("annotate", wait_s=10.0)
 def set_review(session: Session, pair_id: str, decision: str, *, excluded_pct: float | None = None) -> str:
     """Record ``decision`` (accept | reject | unseen | saved) for a pair; returns the new status.
 
