@@ -40,6 +40,7 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tools"))
 
 from bench_build_gt import emit_json, sim_session  # noqa: E402
+
 from dcdp_capture.gt.build import load_geometry  # noqa: E402
 from dcdp_capture.gt.pair import build_pair  # noqa: E402
 from dcdp_capture.gt.truth_eval import TruthBackend, any_under, right_view_unmatched, sample_grid, true_inv_depth_on_grid  # noqa: E402

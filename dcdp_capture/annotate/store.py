@@ -26,9 +26,9 @@ from .. import __version__
 from ..errors import DcdpError, ImageReadError, SessionError
 from ..fsutil import now_iso, sha256_file
 from ..imageio import read_image, write_image
+from ..locks import writes_session
 from ..session import Session
 from .grid import WorkGrid
-from ..locks import writes_session
 
 STATUSES = ("unseen", "accepted", "masked", "rejected")
 NO_MASK = "none"

@@ -19,13 +19,13 @@ import numpy as np
 from ..errors import SessionError
 from ..fsutil import atomic_path, atomic_write_json, provenance, sha256_file
 from ..imageio import read_image, write_image
+from ..locks import writes_session
 from ..session import Session
 from . import report as rep
 from .pipeline import calibrate_images, calibration_dict
 from .rectify import load_maps, remap, save_maps
 from .residual import assess, pair_residual
 from .stereo import CalibrationError
-from ..locks import writes_session
 
 Say = Callable[[str], None]
 

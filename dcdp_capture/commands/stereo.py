@@ -6,7 +6,16 @@ from pathlib import Path
 
 import click
 
-from .options import emit_json, force_option, json_option, parse_fraction_range, parse_iters, parse_size, progress, session_argument
+from .options import (
+    emit_json,
+    force_option,
+    json_option,
+    parse_fraction_range,
+    parse_iters,
+    parse_size,
+    progress,
+    session_argument,
+)
 
 
 @click.group()

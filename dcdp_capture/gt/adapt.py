@@ -24,12 +24,12 @@ from ..config import AdaptConfig, GtConfig
 from ..errors import SessionError
 from ..fsutil import atomic_write_json, provenance, sha256_file
 from ..imageio import read_rgb8
+from ..locks import writes_session
 from ..session import Session
 from ..stereo.adapt import AdaptPair, adapt, proxy_labels
 from ..stereo.backends import DisparityBackend, NetworkBackend
 from .pair import load_geometry
 from .rectified import StereoInputs, stereo_inputs
-from ..locks import writes_session
 
 Say = Callable[[str], None]
 # the [gt] keys that change what the network is adapted on

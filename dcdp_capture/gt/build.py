@@ -24,13 +24,13 @@ from ..calib.session_stage import load_calibration
 from ..config import differs_from_defaults
 from ..errors import DcdpError, SessionError
 from ..fsutil import atomic_path, provenance, sha256_file
+from ..locks import writes_session
 from ..session import Session
 from ..shards import ShardReader, ShardWriter, checksum_problems
-from .backproject import sign_method_error
-from .adapt import network_of
-from .pair import GtSample, build_pair, load_geometry
-from ..locks import writes_session
 from ..workers import worker_pool
+from .adapt import network_of
+from .backproject import sign_method_error
+from .pair import GtSample, build_pair, load_geometry
 
 Say = Callable[[str], None]
 SAMPLE_KEYS = ("rgb", "dp_left", "dp_right", "disparity", "inv_depth", "mask", "confidence")

@@ -30,8 +30,8 @@ import numpy as np
 from ..errors import ImageReadError, SessionError
 from ..fsutil import atomic_write_json, provenance, sha256_file
 from ..imageio import read_image, write_image
-from ..session import Session
 from ..locks import writes_session
+from ..session import Session
 
 Say = Callable[[str], None]
 MASK_NAME = re.compile(r"^(\d{4})(?:_mask)?$", re.IGNORECASE)

@@ -23,7 +23,7 @@ import h5py
 import numpy as np
 
 from ..fsutil import atomic_path
-from .schema import ARRAYS, OPTIONAL, SCHEMA_VERSION, KINDS, ShardError, check_kind, check_sample, required_attrs
+from .schema import ARRAYS, KINDS, OPTIONAL, SCHEMA_VERSION, ShardError, check_kind, check_sample, required_attrs
 
 DEFAULT_CHUNK_HW = (64, 64)
 DEFAULT_COMPRESSION = ("gzip", 1)

@@ -17,10 +17,10 @@ import numpy as np
 
 from ..errors import SessionError
 from ..imageio import write_image
-from ..manifest import format_pair_id
-from .rig import SimRig, SimRigConfig
 from ..locks import writes_session
+from ..manifest import format_pair_id
 from ..workers import worker_pool
+from .rig import SimRig, SimRigConfig
 
 _RIGS: dict[Any, SimRig] = {}  # per process: the rig (and its cached rays) is built once
 

@@ -35,7 +35,6 @@ from .augment import AugmentConfig, augment, random_crop
 from .model import DcdpStereo, level_iters
 from .train import sequence_loss
 
-
 ITERS = (6, 3, 2)  # refinement steps per level while adapting (as in training)
 GAMMA = 0.9  # sequence-loss decay
 WEIGHT_DECAY = 1e-5

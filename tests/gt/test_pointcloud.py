@@ -7,10 +7,10 @@ import numpy as np
 from dcdp_capture.gt.build import load_geometry
 from dcdp_capture.gt.pair import build_pair
 from dcdp_capture.gt.pointcloud import read_ply, sample_points
+from dcdp_capture.gt.truth_eval import TruthBackend
 from dcdp_capture.shards import ShardReader
 from dcdp_capture.sim import load_truth
 from dcdp_capture.sim.render import Scene, render
-from dcdp_capture.gt.truth_eval import TruthBackend
 
 
 def _fit_plane(points: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
