@@ -117,13 +117,16 @@ def outputs(folder: str | os.PathLike, pattern: str) -> list[Path]:
     return sorted(p for p in folder.glob(pattern) if not p.name.startswith(".")) if folder.is_dir() else []
 
 
-def remove_stale_temporaries(root: str | os.PathLike) -> list[Path]:
-    """Delete the temporary files atomic_path leaves when its process is killed (``.*.tmp*`` under
-    ``root``); callers hold the session's writer lock, so none of them belongs to a live writer."""
+def remove_stale_temporaries(folders: list[tuple[Path, bool]]) -> list[Path]:
+    """Delete the temporary files atomic_path leaves when its process is killed (``.*.tmp*``) in
+    ``folders`` ((folder, recursive) pairs); the caller makes sure no live writer uses them."""
     removed = []
-    for p in Path(root).rglob(".*.tmp*"):
-        if p.is_file():
-            with contextlib.suppress(OSError):
-                p.unlink()
-                removed.append(p)
+    for folder, recursive in folders:
+        if not folder.is_dir():
+            continue
+        for p in folder.rglob(".*.tmp*") if recursive else folder.glob(".*.tmp*"):
+            if p.is_file():
+                with contextlib.suppress(OSError):
+                    p.unlink()
+                    removed.append(p)
     return removed

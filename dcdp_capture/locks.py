@@ -10,8 +10,9 @@ It is ``flock(2)``: the kernel releases it when its holder exits, however it exi
 included), so a stale lock file from a killed run is recognised by simply acquiring it. The
 holder's description inside the file is advisory text for the message, rewritten by each holder.
 Within one thread the lock is re-entrant (build-gt calls the adaptation stage, the demo calls
-every stage in turn). Taking it also repairs the manifest: a stage still marked ``running`` while
-nobody held the lock was interrupted, and is marked so.
+every stage in turn). Taking it also tidies what a killed writer left: a stage still marked
+``running`` while nobody held the lock was interrupted, and is marked so; temporary files of the
+stages' folders (not of out/train or out/eval, written by training runs without this lock) are removed.
 """
 
 from __future__ import annotations
@@ -85,13 +86,22 @@ def session_writer(root: str | os.PathLike, stage: str, *, wait_s: float = 0.0) 
         _HELD[key] = 1
         try:
             _repair_stages(root)
-            remove_stale_temporaries(root)  # a killed writer's half-written files; nobody else writes now
+            remove_stale_temporaries(_stage_folders(root))  # a killed writer's half-written files
             yield
         finally:
             del _HELD[key]
             fcntl.flock(fd, fcntl.LOCK_UN)
     finally:
         os.close(fd)
+
+
+def _stage_folders(root: Path) -> list[tuple[Path, bool]]:
+    """Where the lock-holding stages write ((folder, recursive)): not out/train or out/eval, whose
+    training runs write without this lock and may be running now."""
+    out = root / "out"
+    deep = [root / d for d in ("calib", "scenes", "masks", "dropped", "truth")]
+    deep += [out / d for d in ("pairs", "shards", "rectified", "report", "adapt", "masks_export")]
+    return [(root, False), (out, False)] + [(d, True) for d in deep]
 
 
 def _repair_stages(root: Path) -> None:
