@@ -115,7 +115,8 @@ def make_backends(methods: list[Method]):
 
 
 def run_method(m: Method, backend, left, right, max_disp: int, row_align: bool, real: bool, adapt_synth: bool):
-    """(dense disparity, trust mask, seconds) of one method on one pair, or None (an adapted method on a skipped pair)."""
+    """(dense disparity, trust mask, seconds, row offset) of one method on one pair, or None (an adapted
+    method on a procedural pair without --adapt-synth)."""
     from dcdp_capture.config import AdaptConfig, GtConfig
     from dcdp_capture.gt.adapt import adapt_to_pair
     from dcdp_capture.gt.rectified import stereo_inputs, stereo_on

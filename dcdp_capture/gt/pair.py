@@ -20,7 +20,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from ..calib.rectify import remap
+from ..calib.rectify import load_maps, remap
+from ..calib.session_stage import load_calibration
 from ..config import GtConfig
 from ..errors import SessionError
 from ..imageio import read_image, read_rgb8
@@ -74,9 +75,6 @@ class Geometry:
 
 def load_geometry(session: Session) -> Geometry:
     """The session's calibration.json and full-resolution maps (calibrate has run: else one sentence)."""
-    from ..calib.rectify import load_maps
-    from ..calib.session_stage import load_calibration
-
     return Geometry(load_calibration(session), load_maps(session.out_dir / "maps_full.npz"))
 
 
