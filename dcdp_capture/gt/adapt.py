@@ -80,8 +80,7 @@ def adapt_to_pair(backend: DisparityBackend, inputs: StereoInputs, cfg: AdaptCon
         raise SessionError("adaptation needs a network backend (shipped, fused or a checkpoint), not SGBM.")
     model = adapt(copy.deepcopy(net.model), [adapt_pair(inputs)], cfg, max_disp=inputs.max_disp, device=net.device,
                   progress=progress)
-    adapted = NetworkBackend(None, net.device, net.strip_pixels, net.iters, net.flip_check, model=model)
-    return with_network(backend, adapted)
+    return with_network(backend, dataclasses.replace(net, path=None, model=model))
 
 
 def _adapt_key(session: Session, base: NetworkBackend, ids: list[str], cfg: AdaptConfig, gt: GtConfig) -> str:
@@ -151,8 +150,7 @@ def adapt_backend(session: Session, backend: DisparityBackend, ids: list[str], *
     if net is None:
         raise SessionError("[gt] adapt needs a network backend (shipped, fused or a checkpoint), not SGBM.")
     result = adapt_session(session, net, ids, force=force, progress=progress)
-    adapted = NetworkBackend(result.path, net.device, net.strip_pixels, net.iters, net.flip_check)
-    return with_network(backend, adapted), result
+    return with_network(backend, dataclasses.replace(net, path=result.path, model=None)), result
 
 
 def backend_spec(backend: DisparityBackend, weights: Path) -> str:
