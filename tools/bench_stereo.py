@@ -10,12 +10,18 @@ Data
               stereo_motorcycle(): 741x500, a quarter of the full resolution, disparity in
               quarter-resolution px, x_right = x_left - d, +inf where unknown). Its
               non-occluded mask is not shipped; "nonocc" is derived from the GT by a z-buffer.
+  aloe        Middlebury 2006 "Aloe" as OpenCV ships it in samples/data (aloeL.jpg, aloeR.jpg, aloeGT.png:
+              1282x1110 JPEG views, 8-bit GT in full-size px, 0 unknown; Debian's opencv-doc puts them in
+              /usr/share/doc/opencv-doc/examples/data, --aloe-dir elsewhere). Used at half size (641x555,
+              the rig's stereo-scale disparity range): views INTER_AREA, GT the mean of each 2x2 block whose
+              four pixels are known, halved (so quantised to 0.5 px). Left out, with a note, when not found.
   boxes,fence procedural scene families NOT used in training (dcdp_capture.stereo.synth),
               seeds from 1e6 up (training draws seeds from 0), exact non-occluded masks.
 
 Methods (``--method``, repeatable; default sgbm+wls, sgbm-lr, shipped, fused)
   sgbm+wls    OpenCV SGBM + WLS, both views padded on the left (stereo/sgbm.py); mask: [gt] sgbm rule
   sgbm-lr     SGBM alone (same padding and parameters); mask: its own left-right check
+  sgbm-raw    the same SGBM answers through the [gt] rules (what build-gt --model sgbm-raw trusts)
   shipped, PATH, fused, fused:PATH
               the network / SGBM and the network together (stereo/fused.py); mask: the [gt] rules
   suffixes    +adapt (test-time adaptation on the pair itself first, [adapt] defaults; real
@@ -48,6 +54,8 @@ from dataclasses import dataclass
 import numpy as np
 
 MOTORCYCLE_MAX_DISP = 80  # Middlebury publishes ndisp = 270 at full size: 270 / 4, up to a multiple of 16
+ALOE_MAX_DISP = 112  # the GT's largest value, 211 full-size px, halved, up to a multiple of 16
+ALOE_DIR = "/usr/share/doc/opencv-doc/examples/data"
 SYNTH_MAX_DISP = 192
 HELDOUT_SEED0 = 1_000_000
 
@@ -62,6 +70,28 @@ def load_motorcycle():
     disp = np.where(valid, disp, 0).astype(np.float32)
     return {"name": "motorcycle", "left": left, "right": right, "disp": disp, "valid": valid,
             "nonocc": nonoccluded_mask(disp, valid), "max_disp": MOTORCYCLE_MAX_DISP}
+
+
+def load_aloe(folder: str):
+    """The half-size Aloe sample (module docstring), or None with a note on stderr when not found."""
+    import cv2
+
+    from dcdp_capture.stereo.metrics import nonoccluded_mask
+
+    names = ("aloeL.jpg", "aloeR.jpg", "aloeGT.png")
+    if not all(os.path.exists(os.path.join(folder, n)) for n in names):
+        print(f"  aloe: left out ({', '.join(names)} not in {folder}: `apt-get install opencv-doc` or --aloe-dir)", file=sys.stderr)
+        return None
+    left, right = (cv2.cvtColor(cv2.imread(os.path.join(folder, n)), cv2.COLOR_BGR2RGB) for n in names[:2])
+    gt = cv2.imread(os.path.join(folder, names[2]), cv2.IMREAD_UNCHANGED).astype(np.float32)
+    h, w = (gt.shape[0] // 2) * 2, (gt.shape[1] // 2) * 2
+    blocks = gt[:h, :w].reshape(h // 2, 2, w // 2, 2)
+    valid = (blocks > 0).all(axis=(1, 3))
+    disp = np.where(valid, blocks.mean(axis=(1, 3)) / 2.0, 0.0).astype(np.float32)
+    half = (w // 2, h // 2)
+    left, right = (cv2.resize(v[:h, :w], half, interpolation=cv2.INTER_AREA) for v in (left, right))
+    return {"name": "aloe", "left": left, "right": right, "disp": disp, "valid": valid,
+            "nonocc": nonoccluded_mask(disp, valid), "max_disp": ALOE_MAX_DISP}
 
 
 def load_synth(family: str, k: int, size: tuple[int, int]):
@@ -248,6 +278,8 @@ def main() -> None:
     ap.add_argument("--method", action="append", default=[], help="method spec (repeatable; module docstring)")
     ap.add_argument("--model", action="append", default=[], help="a network checkpoint to add (repeatable; --speed times these)")
     ap.add_argument("--no-sgbm", action="store_true", help="--speed: leave SGBM out")
+    ap.add_argument("--real", default="motorcycle,aloe", help="real pairs (motorcycle, aloe; comma-separated)")
+    ap.add_argument("--aloe-dir", default=ALOE_DIR, help="folder with OpenCV's aloeL.jpg, aloeR.jpg, aloeGT.png")
     ap.add_argument("--families", default="boxes,fence")
     ap.add_argument("--count", type=int, default=4, help="procedural pairs per family")
     ap.add_argument("--synth-size", default="512x384")
@@ -274,7 +306,13 @@ def main() -> None:
     specs = a.method or ["sgbm+wls", "sgbm-lr", "shipped", "fused"]
     methods = [parse_method(m) for m in specs + a.model]
     syn = tuple(int(v) for v in a.synth_size.split("x"))
-    samples = [load_motorcycle()] + [load_synth(f, k, syn) for f in a.families.split(",") if f for k in range(a.count)]
+    real = {"motorcycle": load_motorcycle, "aloe": lambda: load_aloe(a.aloe_dir)}
+    unknown = [n for n in a.real.split(",") if n and n not in real]
+    if unknown:
+        ap.error(f"--real: unknown pair(s) {', '.join(unknown)} (motorcycle, aloe)")
+    samples = [real[n]() for n in a.real.split(",") if n]
+    samples = [s for s in samples if s is not None]
+    samples += [load_synth(f, k, syn) for f in a.families.split(",") if f for k in range(a.count)]
     rows = run_methods(methods, samples, a.shift, raw_shift=a.raw_shift, adapt_synth=a.adapt_synth)
     summary = summarise(rows)
     result = {"command": " ".join(sys.argv), "threads": a.threads, "summary": summary, "rows": rows}

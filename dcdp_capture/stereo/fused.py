@@ -5,21 +5,28 @@ the network answers everywhere (occlusions, the left margin, weak texture) but e
 scene is cluttered; where both answer and agree, both are usually right. So, per pixel:
 
     SGBM passes its left-right check and |d_sgbm - d_net| <= agree_px -> the mean of the two
-    SGBM passes it, the two disagree                                  -> SGBM's disparity
-    SGBM has no answer                                                -> the network's
+    SGBM passes it, the two disagree -> the one whose 7x7 census transform matches the right view
+                                        better over a 9x9 window
+    SGBM has no answer               -> the network's
 
 and the disagreement that build-gt's trust rule tests (gt/confidence.py, a px disagreement with
-``lr_sigma_px``) is |d_sgbm - d_net| where SGBM answered, the network's own (left-right, and the
-upside-down pass with the flip check) elsewhere.
+``lr_sigma_px``) is |d_sgbm - d_net| where they agree or SGBM won, the network's own (left-right,
+and the upside-down pass with the flip check) where the network won or SGBM had no answer. SGBM
+passing its check is no proof that it is right (on the simulator it often is not), hence the match
+cost; until 2026-12-18 SGBM won every disagreement (stereo.md has both rules' figures).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from .backends import NetworkBackend
+
+CENSUS_RADIUS = 3  # 7x7 window: 48 neighbours, one uint64 code per pixel
+COST_WINDOW_PX = 9
 
 
 @dataclass
@@ -37,25 +44,56 @@ class FusedBackend:
     def identity(self) -> str:
         from .sgbm import REVISION
 
-        return f"fused:agree{self.agree_px:g}:sgbm-r{REVISION}:{self.network.identity}"
+        return f"fused:agree{self.agree_px:g}:census{CENSUS_RADIUS}w{COST_WINDOW_PX}:sgbm-r{REVISION}:{self.network.identity}"
 
     def disparity(self, left: np.ndarray, right: np.ndarray, max_disp: int = 256) -> tuple[np.ndarray, np.ndarray]:
         from .adapt import proxy_labels
 
         d_net, c_net = self.network.disparity(left, right, max_disp)
         d_sgbm, answered = proxy_labels(left, right, max_disp)
-        return fuse(d_net, c_net, d_sgbm, answered, self.agree_px, self.lr_sigma_px)
+        sgbm_wins = census_cost(left, right, d_sgbm) < census_cost(left, right, d_net)
+        return fuse(d_net, c_net, d_sgbm, answered, sgbm_wins, self.agree_px, self.lr_sigma_px)
 
 
 def fuse(
-    d_net: np.ndarray, c_net: np.ndarray, d_sgbm: np.ndarray, answered: np.ndarray, agree_px: float, sigma_px: float
+    d_net: np.ndarray, c_net: np.ndarray, d_sgbm: np.ndarray, answered: np.ndarray, sgbm_wins: np.ndarray,
+    agree_px: float, sigma_px: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(H, W) network disparity and confidence, SGBM disparity and where it passed its check ->
-    (fused disparity, confidence exp(-disagreement / sigma_px)); the module docstring has the rule."""
+    """(H, W) network disparity and confidence, SGBM disparity, where SGBM passed its check and where
+    its match is the better one -> (fused disparity, confidence exp(-disagreement / sigma_px)); the
+    module docstring has the rule (``sgbm_wins`` matters only where the two disagree)."""
     diff = np.abs(d_sgbm - d_net)
     agree = answered & (diff <= agree_px)
-    disp = np.where(agree, 0.5 * (d_sgbm + d_net), np.where(answered, d_sgbm, d_net))
+    sgbm_chosen = answered & ~agree & sgbm_wins
+    disp = np.where(agree, 0.5 * (d_sgbm + d_net), np.where(sgbm_chosen, d_sgbm, d_net))
     with np.errstate(divide="ignore"):
         own = -sigma_px * np.log(np.clip(c_net, 0.0, 1.0))  # inf where the network's check failed off-image
-    delta = np.where(answered, diff, own)
+    delta = np.where(agree | sgbm_chosen, diff, own)
     return disp.astype(np.float32), np.exp(-delta / sigma_px).astype(np.float32)
+
+
+def census_transform(gray: np.ndarray, radius: int = CENSUS_RADIUS) -> np.ndarray:
+    """(H, W) grey -> (H, W) uint64 codes: bit k set where the k-th neighbour in the (2r+1)^2 window
+    is darker than the centre (borders replicated); radius <= 3 (at most 64 neighbours)."""
+    if (2 * radius + 1) ** 2 - 1 > 64:
+        raise ValueError(f"a census radius of {radius} has more neighbours than a uint64 has bits (radius <= 3)")
+    h, w = gray.shape
+    padded = cv2.copyMakeBorder(gray, radius, radius, radius, radius, cv2.BORDER_REPLICATE)
+    code = np.zeros((h, w), np.uint64)
+    offsets = [(dy, dx) for dy in range(-radius, radius + 1) for dx in range(-radius, radius + 1) if (dy, dx) != (0, 0)]
+    for bit, (dy, dx) in enumerate(offsets):
+        neighbour = padded[radius + dy : radius + dy + h, radius + dx : radius + dx + w]
+        code |= (neighbour < gray).astype(np.uint64) << np.uint64(bit)
+    return code
+
+
+def census_cost(left: np.ndarray, right: np.ndarray, disp: np.ndarray, window_px: int = COST_WINDOW_PX) -> np.ndarray:
+    """How badly ``disp`` matches the pair: the Hamming distance between the left view's census codes
+    and those of the right view warped by it (x_right = x_left - d), averaged over a ``window_px``
+    box. (H, W) float32, lower = better."""
+    gl, gr = ((cv2.cvtColor(v, cv2.COLOR_RGB2GRAY) if v.ndim == 3 else v).astype(np.float32) for v in (left, right))
+    h, w = gl.shape
+    xx, yy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    warped = cv2.remap(gr, xx - disp.astype(np.float32), yy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    hamming = np.bitwise_count(census_transform(gl) ^ census_transform(warped)).astype(np.float32)
+    return cv2.boxFilter(hamming, -1, (window_px, window_px), borderType=cv2.BORDER_REFLECT)

@@ -6,24 +6,48 @@ import numpy as np
 import pytest
 
 from dcdp_capture.stereo.backends import get_backend
-from dcdp_capture.stereo.fused import FusedBackend, fuse
+from dcdp_capture.stereo.fused import FusedBackend, census_cost, census_transform, fuse
 
 
 def test_the_rule_takes_from_each_method_what_it_is_trusted_for():
-    d_net = np.array([[10.0, 10.0, 10.0, 10.0]], np.float32)
-    c_net = np.array([[1.0, 1.0, 1.0, np.exp(-0.5)]], np.float32)  # the last: the network's own 0.5 px disagreement
-    d_sgbm = np.array([[11.0, 20.0, 0.0, 0.0]], np.float32)
-    answered = np.array([[True, True, False, False]])
-    disp, conf = fuse(d_net, c_net, d_sgbm, answered, agree_px=2.0, sigma_px=1.0)
-    assert disp.tolist() == [[10.5, 20.0, 10.0, 10.0]]  # agree: mean; disagree: SGBM; no SGBM answer: the network
+    d_net = np.array([[10.0, 10.0, 10.0, 10.0, 10.0]], np.float32)
+    c_net = np.array([[1.0, 1.0, np.exp(-0.25), 1.0, np.exp(-0.5)]], np.float32)  # own disagreements 0, 0, 0.25, 0, 0.5 px
+    d_sgbm = np.array([[11.0, 20.0, 20.0, 0.0, 0.0]], np.float32)
+    answered = np.array([[True, True, True, False, False]])
+    sgbm_wins = np.array([[False, True, False, True, True]])  # where it matters: the 2nd and 3rd pixels disagree
+    disp, conf = fuse(d_net, c_net, d_sgbm, answered, sgbm_wins, agree_px=2.0, sigma_px=1.0)
+    # agree: the mean; disagree: the better match; no SGBM answer: the network
+    assert disp.tolist() == [[10.5, 20.0, 10.0, 10.0, 10.0]]
     delta = -np.log(conf)
-    assert delta[0] == pytest.approx([1.0, 10.0, 0.0, 0.5], abs=1e-6)  # |d_sgbm - d_net| where SGBM answered
+    # |d_sgbm - d_net| where they agree or SGBM won; the network's own disagreement where it won or SGBM had none
+    assert delta[0] == pytest.approx([1.0, 10.0, 0.25, 0.0, 0.5], abs=1e-6)
 
 
 def test_an_unanswered_pixel_the_network_cannot_check_is_not_trusted():
-    disp, conf = fuse(np.ones((1, 1), np.float32), np.zeros((1, 1), np.float32), np.zeros((1, 1), np.float32),
-                      np.zeros((1, 1), bool), 2.0, 1.0)
+    one = np.ones((1, 1), np.float32)
+    disp, conf = fuse(one, 0 * one, 0 * one, np.zeros((1, 1), bool), np.ones((1, 1), bool), 2.0, 1.0)
     assert conf[0, 0] == 0.0 and np.isfinite(disp).all()
+
+
+def test_census_codes_set_one_bit_per_darker_neighbour():
+    gray = np.zeros((7, 7), np.float32)
+    gray[3, 3] = 1.0  # a bright centre: all 48 neighbours darker
+    code = census_transform(gray)
+    assert code.dtype == np.uint64 and int(np.bitwise_count(code[3, 3])) == 48
+    assert int(np.bitwise_count(code[0, 0])) == 0  # a dark pixel with one brighter neighbour
+    with pytest.raises(ValueError, match="radius"):
+        census_transform(gray, radius=4)
+
+
+def test_the_census_cost_prefers_the_true_disparity():
+    from dcdp_capture.stereo.synth import render_pair
+
+    p = render_pair(3, "planes", (160, 120), supersample=1)
+    wrong = p.disp + 6.0
+    true_cost, wrong_cost = census_cost(p.left, p.right, p.disp), census_cost(p.left, p.right, wrong)
+    assert true_cost.shape == (120, 160) and true_cost.dtype == np.float32
+    inside = p.nonocc & (np.arange(160)[None, :] > 40)  # both candidates land inside the right view
+    assert (true_cost < wrong_cost)[inside].mean() > 0.9
 
 
 def test_the_fused_backend_runs_both_and_names_both():
@@ -31,7 +55,7 @@ def test_the_fused_backend_runs_both_and_names_both():
 
     b = get_backend("fused", flip_check=False)
     assert isinstance(b, FusedBackend) and b.lr_sigma_px == 1.0
-    assert b.identity.startswith("fused:agree2:sgbm-r") and b.network.identity in b.identity
+    assert b.identity.startswith("fused:agree2:census3w9:sgbm-r") and b.network.identity in b.identity
     p = render_pair(1, "planes", (128, 96), supersample=1, texel_size=64)
     disp, conf = b.disparity(p.left, p.right, 48)
     assert disp.shape == conf.shape == (96, 128) and np.isfinite(disp).all() and 0 <= conf.min() <= conf.max() <= 1
