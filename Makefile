@@ -9,8 +9,11 @@ STAMP := $(VENV)/.installed
 # pytest-xdist workers; each is held to one thread so two workers fill two cores.
 TEST_WORKERS ?= 2
 DEMO_OUT ?= demo_out
+# `make bench` runs every benchmark of tools/ (hours on 2 cores; figures go to the docs pages that
+# tools/README.md names): `make bench BENCHES="stereo shards"` for some of them.
+BENCHES ?= simulate capture calibrate stereo build_gt adapt shards export annotate difuse pixel4 ddp
 
-.PHONY: setup demo test test-slow bench clean
+.PHONY: setup demo test test-slow lint bench clean
 
 $(STAMP): pyproject.toml requirements/pins.txt
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +30,12 @@ demo: setup
 
 test: setup
 	OMP_NUM_THREADS=1 MPLBACKEND=Agg $(PY) -m pytest -n $(TEST_WORKERS) -q
+
+lint: setup
+	$(VENV)/bin/ruff check .
+
+bench: setup
+	set -e; for b in $(BENCHES); do echo "== tools/bench_$$b.py"; OMP_NUM_THREADS=2 $(PY) tools/bench_$$b.py; done
 
 test-slow: setup
 	OMP_NUM_THREADS=2 MPLBACKEND=Agg $(PY) -m pytest -m slow -q

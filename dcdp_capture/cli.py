@@ -47,7 +47,7 @@ SUMMARY_CHARS = 100  # `dcdp --help`: a command's first sentence, not click's 45
 
 
 class UserError(click.ClickException):
-    """A DcdpError at the CLI boundary: message only, exit code 2 (DESIGN.md, Conventions)."""
+    """A DcdpError at the CLI boundary: message only, exit code 2 (docs/design.md, Conventions)."""
 
     exit_code = 2
 

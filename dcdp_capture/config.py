@@ -142,7 +142,7 @@ class AdaptConfig:
 
 @dataclass(frozen=True)
 class DpConfig:
-    """The left phone's dual-pixel views (see DESIGN.md, Conventions)."""
+    """The left phone's dual-pixel views (see docs/design.md, Conventions)."""
 
     axis: str = _opt("y", "image axis along which DP disparity runs (phones: y, vertical)", choices=("x", "y"))
     sign: int = _opt(1, "+1 or -1, so that sign * (dp_right shift vs dp_left) grows with depth", choices=(1, -1))

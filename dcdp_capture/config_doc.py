@@ -1,7 +1,9 @@
-"""Write docs/config.md from the config dataclasses (their help texts and rules).
+"""docs/config.md, generated from the config dataclasses (their help texts and rules).
 
-    python tools/gen_config_doc.py            # rewrite docs/config.md
-    python tools/gen_config_doc.py --check    # exit 1 if docs/config.md is out of date (a test runs this)
+    python -m dcdp_capture.config_doc [docs/config.md]            # rewrite it
+    python -m dcdp_capture.config_doc --check [docs/config.md]    # exit 1 if it is out of date
+
+tests/test_docs.py compares :func:`render` with the checked-in page.
 """
 
 from __future__ import annotations
@@ -11,9 +13,9 @@ import sys
 import typing
 from pathlib import Path
 
-from dcdp_capture.config import SECTIONS, describe_rules
+from .config import SECTIONS, describe_rules
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "config.md"
+DOC = Path("docs") / "config.md"  # relative to a checkout's root
 
 HEAD = """# session.toml: every key
 
@@ -38,7 +40,7 @@ edits to the root's files do not change existing sessions.
 with one sentence naming the file, the section and the key (exit code 2), for example
 `calib_sessions/s1/session.toml: [gt] crop_px must be an integer >= 0, got -3.`
 
-This page is generated from `dcdp_capture/config.py` by `python tools/gen_config_doc.py`.
+This page is generated from `dcdp_capture/config.py` by `python -m dcdp_capture.config_doc`.
 """
 
 
@@ -60,17 +62,19 @@ def render() -> str:
     return "\n".join(out) + "\n"
 
 
-def main() -> int:
+def main(argv: list[str]) -> int:
+    paths = [a for a in argv if a != "--check"]
+    doc = Path(paths[0]) if paths else DOC
     text = render()
-    if "--check" in sys.argv:
-        if not DOC.is_file() or DOC.read_text() != text:
-            print(f"{DOC} is out of date: run python tools/gen_config_doc.py", file=sys.stderr)
+    if "--check" in argv:
+        if not doc.is_file() or doc.read_text() != text:
+            print(f"{doc} is out of date: run python -m dcdp_capture.config_doc {doc}", file=sys.stderr)
             return 1
         return 0
-    DOC.write_text(text)
-    print(f"wrote {DOC}", file=sys.stderr)
+    doc.write_text(text)
+    print(f"wrote {doc}", file=sys.stderr)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1:]))

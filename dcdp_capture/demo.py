@@ -17,10 +17,9 @@ import numpy as np
 
 from .config import BoardConfig, GtConfig, SessionConfig
 from .fsutil import atomic_write_json, outputs, provenance
+from .progress import Say
 from .session import Session
 from .summary import session_summary
-
-Say = Callable[[str], None]
 
 
 @dataclass(frozen=True)
@@ -37,6 +36,34 @@ class DemoConfig:
 
 def demo_session_config(cfg: DemoConfig) -> SessionConfig:
     return SessionConfig(board=BoardConfig(cols=9, rows=6, square_mm=25.0), gt=GtConfig(stereo_model=cfg.stereo_model))
+
+
+def simulated_session(root: Path, rig: Any, pairs: int, views: int, gt: GtConfig = GtConfig(), workers: int = 2,
+                      progress: Say | None = None) -> Session:
+    """A simulated session rendered straight into ``root`` (no capture step: ``dcdp simulate``) and
+    calibrated with the real calibrate stage; reused as it is when ``root`` already holds ``pairs``
+    scene pairs and ``views`` calibration views (the benchmarks' cache; a half-made one is redone).
+
+    ``rig`` is a ``sim.SimRigConfig`` (size, seed, distortion, misalignment).
+    """
+    import shutil
+
+    from .calib.session_stage import calibrate_session
+    from .sim import simulate_session
+
+    say = progress or (lambda _m: None)
+    done = (root / "session.toml").exists() and len(Session(root).complete_pairs("scenes")) == pairs \
+        and len(Session(root).complete_pairs("calib")) == views
+    if not done:
+        if root.exists():
+            shutil.rmtree(root)
+        session = Session.create(root, SessionConfig(board=BoardConfig(cols=9, rows=6, square_mm=25.0), gt=gt))
+        t0 = time.perf_counter()
+        simulate_session(session, pairs=pairs, calib_views=views, rig_config=rig, workers=workers)
+        say(f"rendered {root.name} in {time.perf_counter() - t0:.0f} s")
+    session = Session(root)
+    calibrate_session(session, report=False)  # skipped when already done for these inputs
+    return session
 
 
 def _capture(session: Session, cfg: DemoConfig, say: Say) -> dict[str, Any]:
@@ -88,7 +115,7 @@ def _build_gt(session: Session, cfg: DemoConfig, say: Say) -> dict[str, Any]:
 def _train(session: Session, cfg: DemoConfig, say: Say) -> dict[str, Any]:
     from .difuse.trainer import TrainConfig, train
 
-    shards = outputs(session.out_dir / "shards", "*.h5")
+    shards = outputs(session.shards_dir, "*.h5")
     tcfg = TrainConfig(model="difuse", crop_wh=cfg.train_crop_wh, epochs=cfg.train_epochs, batch_size=2, seed=cfg.seed)
     result = train(shards, session.out_dir / "train", tcfg, progress=say)
     return {"model": "difuse", "epochs": result["epochs_done"], "train_samples": result["train_samples"],
@@ -98,7 +125,7 @@ def _train(session: Session, cfg: DemoConfig, say: Say) -> dict[str, Any]:
 def _eval(session: Session, cfg: DemoConfig, say: Say) -> dict[str, Any]:
     from .difuse.evaluation import evaluate
 
-    shards = outputs(session.out_dir / "shards", "*.h5")
+    shards = outputs(session.shards_dir, "*.h5")
     result = evaluate(session.out_dir / "train" / "best.pt", shards, session.out_dir / "eval", progress=say)
     return {"samples": result["samples"], "metrics": result["metrics"], "metrics_json": session.rel(session.out_dir / "eval" / "metrics.json")}
 

@@ -1,4 +1,5 @@
-"""``--device`` for every command that runs a network: one parser, one error message."""
+"""What every network of the package shares: ``--device`` (one parser, one error message) and the
+parameter count the docs quote."""
 
 from __future__ import annotations
 
@@ -15,3 +16,8 @@ def torch_device(name: str):
         return torch.device(name)
     except RuntimeError:
         raise DcdpError(f"--device {name} is not a torch device name (cpu, cuda, cuda:1, mps).") from None
+
+
+def count_parameters(module) -> int:
+    """Trainable parameters of a torch module (what papers' "9.9 M" counts)."""
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)

@@ -11,9 +11,7 @@ import sys
 import time
 from typing import Callable
 
-from tqdm import tqdm
-
-Say = Callable[[str], None]
+Say = Callable[[str], None]  # how a stage reports progress: one line at a time (stderr at the CLI)
 
 
 class Steps:
@@ -24,6 +22,8 @@ class Steps:
     def __init__(self, total: int, unit: str, say: Say, bar: bool | None = None):
         self.total, self.say, self.n = total, say, 0
         self.t0 = time.perf_counter()
+        from tqdm import tqdm  # only where a loop reports: `Say` is imported everywhere
+
         show = sys.stderr.isatty() if bar is None else bar
         self.bar = tqdm(total=total, unit=unit, file=sys.stderr, leave=False, disable=not show, dynamic_ncols=True)
 
@@ -31,7 +31,8 @@ class Steps:
         self.n += 1
         elapsed = time.perf_counter() - self.t0
         left = elapsed / self.n * max(self.total - self.n, 0)
-        text = f"{message} ({tqdm.format_interval(elapsed)}, about {tqdm.format_interval(left)} left)"
+        interval = type(self.bar).format_interval
+        text = f"{message} ({interval(elapsed)}, about {interval(left)} left)"
         if self.bar.disable:
             self.say(text)
         else:

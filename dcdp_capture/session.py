@@ -1,4 +1,4 @@
-"""The session folder (DESIGN.md, "Session folder"): layout, creation, inventory, drops.
+"""The session folder (docs/design.md, "Session folder"): layout, creation, inventory, drops.
 
 ``SESSION`` on the command line is a path, or a name under the sessions root
 (``$DCDP_SESSIONS``, else ``./calib_sessions``). A :class:`Session` knows where every file of the
@@ -185,6 +185,46 @@ class Session:
     @property
     def out_dir(self) -> Path:
         return self.root / "out"
+
+    # what the stages write under out/ (docs/design.md, "Session folder"); one name each, here
+    @property
+    def calibration_path(self) -> Path:
+        return self.out_dir / "calibration.json"
+
+    @property
+    def maps_path(self) -> Path:
+        """The rectification maps at full resolution (calib/rectify.py's npz)."""
+        return self.out_dir / "maps_full.npz"
+
+    @property
+    def corners_path(self) -> Path:
+        return self.out_dir / "corners.npz"
+
+    @property
+    def rectified_dir(self) -> Path:
+        return self.out_dir / "rectified"
+
+    @property
+    def pairs_dir(self) -> Path:
+        """build-gt's per-pair results (NNNN.npz), from which the shards are written."""
+        return self.out_dir / "pairs"
+
+    @property
+    def shards_dir(self) -> Path:
+        return self.out_dir / "shards"
+
+    @property
+    def report_dir(self) -> Path:
+        return self.out_dir / "report"
+
+    @property
+    def masks_export_dir(self) -> Path:
+        return self.out_dir / "masks_export"
+
+    @property
+    def adapt_dir(self) -> Path:
+        """Stereo weights adapted to this session (gt/adapt.py), one folder per key."""
+        return self.out_dir / "adapt"
 
     def rel(self, path: Path) -> str:
         return Path(path).relative_to(self.root).as_posix()

@@ -5,15 +5,22 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
-
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def test_config_reference_is_generated_from_the_current_code():
-    result = subprocess.run([sys.executable, str(REPO / "tools" / "gen_config_doc.py"), "--check"], capture_output=True, text=True)
-    assert result.returncode == 0, result.stderr
+    from dcdp_capture.config_doc import render
+
+    assert (REPO / "docs" / "config.md").read_text() == render(), "run: python -m dcdp_capture.config_doc docs/config.md"
+
+
+def test_the_config_doc_command_checks_and_writes(tmp_path):
+    page = tmp_path / "config.md"
+    run = lambda *a: subprocess.run([sys.executable, "-m", "dcdp_capture.config_doc", *a, str(page)], capture_output=True, text=True)  # noqa: E731
+    assert run("--check").returncode == 1 and "out of date" in run("--check").stderr
+    assert run().returncode == 0 and run("--check").returncode == 0
 
 
 def test_index_links_resolve():

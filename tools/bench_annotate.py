@@ -40,11 +40,11 @@ def make_pair(root: Path, size: tuple[int, int]) -> Session:
         m.add_pair("scenes", "0001", {"left": "scenes/left/0001.png", "right": "scenes/right/0001.png"}, source="bench")
     crop = 20  # 40 px at s_dp = 0.5
     hw = (h // 2 - 2 * crop, w // 2 - 2 * crop)
-    (session.out_dir / "pairs").mkdir(parents=True, exist_ok=True)
+    (session.pairs_dir).mkdir(parents=True, exist_ok=True)
     def smooth() -> np.ndarray:  # ground truth is piecewise smooth, not noise
         return cv2.resize(rng.random((hw[0] // 64, hw[1] // 64), np.float32), hw[::-1], interpolation=cv2.INTER_CUBIC)
 
-    np.savez(session.out_dir / "pairs" / "0001.npz", crop_dp=crop, sample_disparity=np.round(smooth() * 40, 1),
+    np.savez(session.pairs_dir / "0001.npz", crop_dp=crop, sample_disparity=np.round(smooth() * 40, 1),
              sample_mask=(smooth() > 0.3).astype(np.uint8), sample_confidence=np.clip(smooth(), 0, 1).astype(np.float16))
     return session
 

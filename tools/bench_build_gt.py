@@ -38,16 +38,12 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-
-from dcdp_capture.calib.accuracy import write_true_calibration  # noqa: E402
-from dcdp_capture.calib.session_stage import calibrate_session  # noqa: E402
-from dcdp_capture.config import BoardConfig, GtConfig, SessionConfig, dump_toml  # noqa: E402
-from dcdp_capture.fsutil import atomic_write_text  # noqa: E402
-from dcdp_capture.gt.build import build_session, load_geometry  # noqa: E402
-from dcdp_capture.gt.pair import build_pair  # noqa: E402
-from dcdp_capture.gt.truth_eval import (  # noqa: E402
+from dcdp_capture.calib.accuracy import write_true_calibration
+from dcdp_capture.config import BoardConfig, GtConfig, SessionConfig, dump_toml
+from dcdp_capture.fsutil import atomic_write_text
+from dcdp_capture.gt.build import build_session, load_geometry
+from dcdp_capture.gt.pair import build_pair
+from dcdp_capture.gt.truth_eval import (
     TruthBackend,
     any_under,
     evaluate_shards_against_truth,
@@ -57,7 +53,7 @@ from dcdp_capture.gt.truth_eval import (  # noqa: E402
     sample_grid,
     true_inv_depth_on_grid,
 )
-from dcdp_capture.session import Session  # noqa: E402
+from dcdp_capture.session import Session
 
 BOARD = BoardConfig(cols=9, rows=6, square_mm=25.0)
 
@@ -93,20 +89,11 @@ def sim_session(cache: Path, name: str, size: tuple[int, int], pairs: int, views
     ``misalign_px``: the scene pairs' right camera pitched after calibration by that many px
     (SimRigConfig.scene_misalign_px: rows off by about that much after rectification).
     """
-    from dcdp_capture.sim import SimRigConfig, simulate_session
+    from dcdp_capture.demo import simulated_session
+    from dcdp_capture.sim import SimRigConfig
 
-    root = cache / name
-    if not ((root / "session.toml").exists() and len(Session(root).complete_pairs("scenes")) == pairs
-            and len(Session(root).complete_pairs("calib")) == views):
-        if root.exists():
-            shutil.rmtree(root)
-        session = Session.create(root, SessionConfig(board=BOARD, gt=GtConfig(stereo_model="sgbm")))
-        t0 = time.perf_counter()
-        simulate_session(session, pairs=pairs, calib_views=views, rig_config=SimRigConfig(size=size, seed=seed, k1=k1, scene_misalign_px=misalign_px), workers=2)
-        say(f"bench: rendered {name} in {time.perf_counter() - t0:.0f} s")
-    session = Session(root)
-    calibrate_session(session, report=False)  # skipped when already done for these inputs
-    return session
+    rig = SimRigConfig(size=size, seed=seed, k1=k1, scene_misalign_px=misalign_px)
+    return simulated_session(cache / name, rig, pairs, views, gt=GtConfig(stereo_model="sgbm"), progress=lambda m: say(f"bench: {m}"))
 
 
 def error_map_px(session: Session, pair_id: str, sample: dict, g) -> np.ndarray:
@@ -163,7 +150,7 @@ def built_zone_scores(session: Session, no_match: dict[str, np.ndarray]) -> dict
     maps, kept_cols, bad_near, bad_all = [], [], 0, 0
     truth_n = nomatch_n = kept_matchable_n = 0
     for pid in session.complete_pairs("scenes"):
-        with np.load(session.out_dir / "pairs" / f"{pid}.npz") as data:
+        with np.load(session.pairs_dir / f"{pid}.npz") as data:
             sample = {"inv_depth": data["sample_inv_depth"], "mask": data["sample_mask"]}
         maps.append(error_map_px(session, pid, sample, g))
         kept_cols.append(np.isfinite(maps[-1]).mean(axis=0))
@@ -193,7 +180,7 @@ def bench_accuracy(cache: Path, size, pairs: int, views: int, seed: int, k1: flo
                    models: list[str]) -> tuple[dict, Session]:
     base = sim_session(cache, f"acc_{size[0]}x{size[1]}_p{pairs}_v{views}_s{seed}", size, pairs, views, seed, k1)
     out: dict = {"size": list(size), "pairs": pairs, "calib_views": views, "seed": seed, "k1": k1, "stereo_models": models}
-    calib = json.loads((base.out_dir / "calibration.json").read_text())
+    calib = json.loads((base.calibration_path).read_text())
     out["calibration"] = {"rms_px": calib["rms_px"], "views_used": len(calib["views_used"]), "calib_scale": calib["calib_scale"]}
     first = None
     no_match: dict[str, np.ndarray] = {}  # truth only: shared by every backend and method
@@ -201,12 +188,12 @@ def bench_accuracy(cache: Path, size, pairs: int, views: int, seed: int, k1: flo
         label = model_label(model)
         for method in ("exact", "sign"):
             root = cache / f"{base.root.name}_{label.replace(':', '_')}_{method}"
-            same = root.exists() and (root / "out" / "calibration.json").read_bytes() == (base.out_dir / "calibration.json").read_bytes()
+            same = root.exists() and (root / "out" / "calibration.json").read_bytes() == base.calibration_path.read_bytes()
             if not same:  # a copy per backend and method: each keeps its own out/pairs (resumable across runs)
                 shutil.rmtree(root, ignore_errors=True)
                 shutil.copytree(base.root, root)
             s = with_current_gt_defaults(Session(root))
-            shutil.rmtree(s.out_dir / "shards", ignore_errors=True)  # rewritten with the current writer defaults
+            shutil.rmtree(s.shards_dir, ignore_errors=True)  # rewritten with the current writer defaults
             t0 = time.perf_counter()
             summary = build_session(s, method=method, model=model, workers=1, progress=say)
             build_s = time.perf_counter() - t0
@@ -218,7 +205,7 @@ def bench_accuracy(cache: Path, size, pairs: int, views: int, seed: int, k1: flo
             out["sign_vs_exact_px"] = summary["sign_vs_exact_px"]
             first = first or s
             say(f"bench: {label} {method}: {out[f'{label}_{method}']}")
-    with np.load(first.out_dir / "pairs" / f"{first.complete_pairs('scenes')[0]}.npz") as data:
+    with np.load(first.pairs_dir / f"{first.complete_pairs('scenes')[0]}.npz") as data:
         out["stereo_size"] = list(data["disp_small"].shape[::-1])
     return out, first
 
@@ -235,7 +222,7 @@ def bench_phone_backprojection(cache: Path, pairs: int, seed: int, k1: float) ->
         simulate_session(s, pairs=pairs, calib_views=0, rig_config=SimRigConfig(size=(4000, 3000), seed=seed, k1=k1, supersample=1))
         say(f"bench: rendered {root.name} in {time.perf_counter() - t0:.0f} s")
     s = Session(root)
-    if not (s.out_dir / "maps_full.npz").exists():
+    if not (s.maps_path).exists():
         write_true_calibration(s)
     out = {"size": [4000, 3000], "pairs": pairs, "k1": k1}
     for method in ("exact", "sign"):
@@ -267,7 +254,7 @@ def bench_loader(session: Session, samples: int, crop_hw=(192, 256)) -> dict:
 
     from dcdp_capture.shards.dataset import ShardDataset
 
-    shards = sorted((session.out_dir / "shards").glob("*.h5"))
+    shards = sorted((session.shards_dir).glob("*.h5"))
     ds = ShardDataset(shards, crop_hw=crop_hw, flip=True, seed=0)
     repeats = max(1, samples // len(ds))
     sampler = torch.utils.data.RandomSampler(ds, replacement=True, num_samples=repeats * len(ds))

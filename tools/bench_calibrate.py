@@ -24,15 +24,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from dcdp_capture.calib.accuracy import compare_to_truth
+from dcdp_capture.calib.pipeline import calibrate_images, calibration_dict
+from dcdp_capture.calib.session_stage import calibrate_session
+from dcdp_capture.config import BoardConfig, CalibrationConfig, SessionConfig
+from dcdp_capture.session import Session
+
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-
-from dcdp_capture.calib.accuracy import compare_to_truth  # noqa: E402
-from dcdp_capture.calib.pipeline import calibrate_images, calibration_dict  # noqa: E402
-from dcdp_capture.calib.session_stage import calibrate_session  # noqa: E402
-from dcdp_capture.config import BoardConfig, CalibrationConfig, SessionConfig  # noqa: E402
-from dcdp_capture.session import Session  # noqa: E402
-
 BOARD = BoardConfig(cols=9, rows=6, square_mm=25.0)
 BEGIN, END = "<!-- bench_calibrate:begin -->", "<!-- bench_calibrate:end -->"
 

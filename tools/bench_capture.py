@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from dcdp_capture.capture.fake_adb import command as fake_adb_command
 from dcdp_capture.capture.rig import capture_pairs
-from dcdp_capture.capture.simrig import SimHardware
+from dcdp_capture.capture.sim.adb import command as fake_adb_command
+from dcdp_capture.capture.sim.rig import SimHardware
 from dcdp_capture.config import config_from_dict
 from dcdp_capture.session import Session
 

@@ -34,16 +34,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
+from torch.utils.data import DataLoader, Subset
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import torch  # noqa: E402
-from torch.utils.data import DataLoader, Subset  # noqa: E402
-
-from dcdp_capture.difuse.cmtl import run_cmtl  # noqa: E402
-from dcdp_capture.difuse.model import create_model  # noqa: E402
-from dcdp_capture.difuse.trainer import TrainConfig, load_checkpoint, make_loss, split_indices, train, validate  # noqa: E402
-from dcdp_capture.shards.dataset import ShardDataset  # noqa: E402
+from dcdp_capture.difuse.checkpoint import load_checkpoint
+from dcdp_capture.difuse.cmtl import run_cmtl
+from dcdp_capture.difuse.model import create_model
+from dcdp_capture.difuse.trainer import TrainConfig, make_loss, split_indices, train, validate
+from dcdp_capture.shards.dataset import ShardDataset
 
 METRICS = (("val_one_minus_srcc", "1-SRCC"), ("val_aiwe1", "AIWE(1)"), ("val_aiwe2", "AIWE(2)"))
 
@@ -147,7 +145,8 @@ def main() -> None:
             if (model, seed) in done:
                 continue
             epochs = sum(a.cmtl) if a.cmtl else a.epochs
-            cfg = TrainConfig(model=model, crop_wh=(w, h), epochs=epochs, batch_size=a.batch_size, lr=a.lr, lam=a.lam, lam_delay=a.lam_delay, alignment=a.alignment, seed=seed,
+            cfg = TrainConfig(model=model, crop_wh=(w, h), epochs=epochs, batch_size=a.batch_size, lr=a.lr, lam=a.lam,
+                              lam_delay=a.lam_delay, alignment=a.alignment, seed=seed,
                               **({"init_dp": a.init_dp, "init_rgb": a.init_rgb} if model == "difuse" else {}))
             say = lambda m: print(m, file=sys.stderr)  # noqa: E731
             t0 = time.perf_counter()
@@ -173,7 +172,8 @@ def main() -> None:
     command = "OMP_NUM_THREADS=1 .venv/bin/python tools/bench_difuse.py " + shlex.join(sys.argv[1:])
     recipe = (f"difuse by CmTL: DP-only {a.cmtl[0]} + RGB-only {a.cmtl[1]} + joint {a.cmtl[2]} epochs (joint stage from the "
               f"stages' final checkpoints), the other models {sum(a.cmtl)} epochs from scratch" if a.cmtl else f"{a.epochs} epochs")
-    note = (f"{recipe}, crops {w}x{h}, batch {a.batch_size}, lr {a.lr}, λ {a.lam}{f' (0 for the first {a.lam_delay:.0%} of the steps)' if a.lam_delay else ''}, {a.alignment} alignment, CPU, 1 thread; "
+    delay = f" (0 for the first {a.lam_delay:.0%} of the steps)" if a.lam_delay else ""
+    note = (f"{recipe}, crops {w}x{h}, batch {a.batch_size}, lr {a.lr}, λ {a.lam}{delay}, {a.alignment} alignment, CPU, 1 thread; "
             f"validation = the trainer's held-out pairs, random crops; values of the final epoch.")
     text = table(runs, command, note)
     (a.out / "table.md").write_text(text)

@@ -20,11 +20,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from dcdp_capture.difuse.export import OnnxGraph, example_inputs, export_onnx  # noqa: E402
-from dcdp_capture.difuse.model import create_model  # noqa: E402
-from dcdp_capture.difuse.trainer import load_checkpoint, save_checkpoint  # noqa: E402
+from dcdp_capture.difuse.checkpoint import load_checkpoint, save_checkpoint
+from dcdp_capture.difuse.export import OnnxGraph, example_inputs, export_onnx
+from dcdp_capture.difuse.model import create_model
 
 
 def _median_s(fn, repeat: int) -> float:

@@ -27,15 +27,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from dcdp_capture.difuse.evaluation import evaluate  # noqa: E402
-from dcdp_capture.difuse.metrics import dp_metrics, mean_metrics  # noqa: E402
-from dcdp_capture.difuse.trainer import TrainConfig, train  # noqa: E402
-from dcdp_capture.fsutil import provenance  # noqa: E402
-from dcdp_capture.importers import DpFolderOptions, import_dp_folder  # noqa: E402
-from dcdp_capture.importers.dp_axis import highpass  # noqa: E402
-from dcdp_capture.shards import ShardReader  # noqa: E402
+from dcdp_capture.difuse.evaluation import evaluate
+from dcdp_capture.difuse.metrics import dp_metrics, mean_metrics
+from dcdp_capture.difuse.trainer import TrainConfig, train
+from dcdp_capture.fsutil import provenance
+from dcdp_capture.importers import DpFolderOptions, import_dp_folder
+from dcdp_capture.importers.dp_axis import highpass
+from dcdp_capture.shards import ShardReader
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "pixel4_dp"
 
@@ -105,8 +103,8 @@ def untrained_checkpoint(path: Path, shard: Path, seed: int) -> Path:
     """The same dp network at its random initialisation (seed), to show what training added."""
     import torch
 
+    from dcdp_capture.difuse.checkpoint import save_checkpoint
     from dcdp_capture.difuse.model import create_model
-    from dcdp_capture.difuse.trainer import save_checkpoint
 
     with ShardReader(shard) as r:
         axis, sign = r.attrs["dp_axis"], int(r.attrs["dp_sign"])

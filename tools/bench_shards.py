@@ -77,7 +77,11 @@ def measure(samples, chunk: int, compression, reads: int, crop: tuple[int, int],
     problems = checksum_problems(path)
     verify_s = time.perf_counter() - t0
     assert not problems, problems
-    return {"fletcher32": fletcher32, "verify_s_per_sample": verify_s / len(samples), "chunk": chunk, "compression": f"{compression[0]}-{compression[1]}" if compression and compression[1] is not None else (compression[0] if compression else "none"),
+    if not compression:
+        comp_name = "none"
+    else:
+        comp_name = compression[0] if compression[1] is None else f"{compression[0]}-{compression[1]}"
+    return {"fletcher32": fletcher32, "verify_s_per_sample": verify_s / len(samples), "chunk": chunk, "compression": comp_name,
             "mb_per_sample": path.stat().st_size / 1e6 / len(samples), "crops_per_s": reads / best_wall,
             "crops_per_cpu_s": reads / max(best_cpu, 1e-9), "write_s_per_sample": write_s / len(samples)}
 
@@ -101,17 +105,20 @@ def main() -> int:
         for chunk, comp in itertools.product((64, 128, 256), (None, ("lzf", None), ("gzip", 1), ("gzip", 4))):
             rows.append(measure(samples, chunk, comp, args.reads, (ch, cw), Path(tmp), args.rounds))
             r = rows[-1]
-            print(f"chunk {r['chunk']:4d} {r['compression']:<7} {r['mb_per_sample']:6.2f} MB/sample  {r['crops_per_s']:7.1f} crops/s  {r['crops_per_cpu_s']:7.1f} crops/CPU-s  "
+            print(f"chunk {r['chunk']:4d} {r['compression']:<7} {r['mb_per_sample']:6.2f} MB/sample  {r['crops_per_s']:7.1f} crops/s  "
+                  f"{r['crops_per_cpu_s']:7.1f} crops/CPU-s  "
                   f"write {r['write_s_per_sample']:.2f} s/sample", file=sys.stderr)
     h, w = samples[0]["mask"].shape
     lines = [f"Samples of {w}x{h} (real Pixel 4 DP data, all arrays; {raw_mb:.1f} MB uncompressed each), "
              f"random {cw}x{ch} crops of every array, one process, best of {args.rounds} rounds of {args.reads}.", "",
              "| chunk | compression | MB / sample | crops / s | crops / CPU-s | write s / sample |", "|---|---|---|---|---|---|"]
-    lines += [f"| {r['chunk']} | {r['compression']} | {r['mb_per_sample']:.2f} | {r['crops_per_s']:.0f} | {r['crops_per_cpu_s']:.0f} | {r['write_s_per_sample']:.2f} |" for r in rows]
+    lines += [f"| {r['chunk']} | {r['compression']} | {r['mb_per_sample']:.2f} | {r['crops_per_s']:.0f} | {r['crops_per_cpu_s']:.0f} "
+              f"| {r['write_s_per_sample']:.2f} |" for r in rows]
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:
-        args.out.write_text(f"Command: `python tools/bench_shards.py --samples {args.samples} --reads {args.reads} --rounds {args.rounds} --crop {args.crop}`\n\n" + text)
+        command = f"python tools/bench_shards.py --samples {args.samples} --reads {args.reads} --rounds {args.rounds} --crop {args.crop}"
+        args.out.write_text(f"Command: `{command}`\n\n" + text)
     return 0
 
 

@@ -13,16 +13,13 @@ import argparse
 import json
 import os
 import resource
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from dcdp_capture.config import config_from_dict  # noqa: E402
-from dcdp_capture.session import Session  # noqa: E402
-from dcdp_capture.sim import SimRigConfig, simulate_session  # noqa: E402
+from dcdp_capture.config import config_from_dict
+from dcdp_capture.session import Session
+from dcdp_capture.sim import SimRigConfig, simulate_session
 
 
 def main() -> None:

@@ -40,11 +40,9 @@ import numpy as np
 import torch
 from torch import nn
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from dcdp_capture.difuse.losses import DeepSupervisionLoss, lam_schedule  # noqa: E402
-from dcdp_capture.difuse.model import create_model  # noqa: E402
-from dcdp_capture.difuse.toy import dp_shift_batch, mean_one_minus_srcc  # noqa: E402
+from dcdp_capture.difuse.losses import DeepSupervisionLoss, lam_schedule
+from dcdp_capture.difuse.model import create_model
+from dcdp_capture.difuse.toy import dp_shift_batch, mean_one_minus_srcc
 
 
 def toy_batch(gen: torch.Generator, b: int = 8, size: int = 64, gain_px: float = 2.0):
@@ -135,7 +133,7 @@ def run_trainer(out: Path, epochs: int, gain: float, train_args: str, say, count
     """``dcdp train --model dp`` on toy shards, then held-out scores (see the module docstring)."""
     import subprocess
 
-    from dcdp_capture.difuse.trainer import load_checkpoint
+    from dcdp_capture.difuse.checkpoint import load_checkpoint
 
     train_shard = write_toy_shard(out / "toy_train.h5", count, 0, gain, axis=axis)
     val_shard = write_toy_shard(out / "toy_heldout.h5", 16, 1, gain, axis=axis)

@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+import json
 import os
 import sys
 import tempfile
@@ -35,16 +36,14 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / "tools"))
-
-from bench_build_gt import emit_json, sim_session  # noqa: E402
-
-from dcdp_capture.gt.build import load_geometry  # noqa: E402
-from dcdp_capture.gt.pair import build_pair  # noqa: E402
-from dcdp_capture.gt.truth_eval import TruthBackend, any_under, right_view_unmatched, sample_grid, true_inv_depth_on_grid  # noqa: E402
-from dcdp_capture.session import Session  # noqa: E402
+from dcdp_capture.config import GtConfig
+from dcdp_capture.demo import simulated_session
+from dcdp_capture.fsutil import atomic_write_json
+from dcdp_capture.gt.build import load_geometry
+from dcdp_capture.gt.pair import build_pair
+from dcdp_capture.gt.truth_eval import TruthBackend, any_under, right_view_unmatched, sample_grid, true_inv_depth_on_grid
+from dcdp_capture.session import Session
+from dcdp_capture.sim import SimRigConfig
 
 
 class CachedBackend:
@@ -170,11 +169,16 @@ def main() -> int:
     torch.set_num_threads(1)
     size = tuple(int(v) for v in args.size.lower().split("x"))
     name = f"acc_{size[0]}x{size[1]}_p{args.pairs}_v{args.views}_s{args.seed}" + (f"_m{args.misalign_px:g}" if args.misalign_px else "")
-    session = sim_session(args.cache, name, size, args.pairs, args.views, args.seed, 0.05, args.misalign_px)
+    rig = SimRigConfig(size=size, seed=args.seed, k1=0.05, scene_misalign_px=args.misalign_px)
+    # the same cached session as tools/bench_build_gt.py's (same name, same rig)
+    session = simulated_session(args.cache / name, rig, args.pairs, args.views, gt=GtConfig(stereo_model="sgbm"),
+                                progress=lambda m: print(f"probe: {m}", file=sys.stderr))
     session = with_gt(session, dict(kv.split("=", 1) for kv in args.set))
     out = {"session": session.root.name, "model": args.model, "gt": dataclasses.asdict(session.config.gt),
            "adapt": args.adapt, **probe(session, args.model, args.cache, args.pairs, adapt=args.adapt)}
-    emit_json(out, args.json)
+    print(json.dumps(out, indent=2))
+    if args.json:
+        atomic_write_json(args.json, out)
     return 0
 
 

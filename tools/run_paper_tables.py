@@ -28,8 +28,6 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / "tools"))
 
 METRICS = (("one_minus_srcc", "1-SRCC"), ("aiwe1", "AIWE(1)"), ("aiwe2", "AIWE(2)"))
 # row key -> (label, how it is trained, model name)
@@ -113,7 +111,7 @@ def run_row(row: str, seed: int, data: dict[str, Path], out: Path, a, say) -> di
     if how == "untrained":
         import torch
 
-        from dcdp_capture.difuse.trainer import save_checkpoint
+        from dcdp_capture.difuse.checkpoint import save_checkpoint
         from dcdp_capture.shards.reader import ShardReader
 
         attrs = ShardReader(data["train"]).attrs

@@ -166,7 +166,7 @@ def pair_list(session: Session) -> list[dict[str, Any]]:
             "pair_id": pid,
             "status": status_of(entries.get(pid)),
             "has_mask": session.mask_path(pid).exists(),
-            "built": (session.out_dir / "pairs" / f"{pid}.npz").exists(),
+            "built": (session.pairs_dir / f"{pid}.npz").exists(),
         }
         for pid in session.complete_pairs("scenes")
     ]

@@ -2,7 +2,7 @@
 
 * ``rgb``: the left image, block means (:meth:`WorkGrid.shrink_mean`);
 * ``dp_left`` / ``dp_right``: the DP views, (v − black) / (white − black), gamma 1/2.2, resized
-  onto the working grid (cv2.resize keeps the pixel-centre rule of DESIGN.md);
+  onto the working grid (cv2.resize keeps the pixel-centre rule of docs/design.md);
 * ``disparity``: the built sample's disparity, turbo colour map over its 2nd..98th percentile
   (near = red), alpha 255 where build-gt kept ground truth, 0 elsewhere;
 * ``confidence``: the sample's confidence in [0, 1], viridis, same alpha;
@@ -110,7 +110,7 @@ def render_pair(session: Session, pair_id: str, max_side: int) -> PairView:
         for side in ("left", "right"):
             dp = read_image(session.dp_path(pair_id, side))
             view.images[f"dp_{side}"] = encode(_dp_display(dp, dp_cfg.black_level, dp_cfg.white_level, grid))
-    npz = session.out_dir / "pairs" / f"{pair_id}.npz"
+    npz = session.pairs_dir / f"{pair_id}.npz"
     view.info["built"] = npz.exists()
     if npz.exists():
         layers, info = _gt_layers(npz, grid)
@@ -131,7 +131,7 @@ class ViewCache:
     def _stamp(self, pair_id: str) -> int | None:
         """The build result's mtime: a pair rebuilt while the server runs is rendered again."""
         try:
-            return (self.session.out_dir / "pairs" / f"{pair_id}.npz").stat().st_mtime_ns
+            return (self.session.pairs_dir / f"{pair_id}.npz").stat().st_mtime_ns
         except OSError:
             return None
 

@@ -80,7 +80,7 @@ def write_true_calibration(session) -> None:
     """calibration.json + maps_full.npz of a simulated session from the simulator's TRUE parameters.
 
     Tests and benchmarks of the later stages use it to take calibration error out of what they
-    measure (the same keys as `dcdp calibrate` writes, DESIGN.md; calib_scale 1).
+    measure (the same keys as `dcdp calibrate` writes, docs/design.md; calib_scale 1).
     """
     from ..fsutil import atomic_write_json
     from ..sim import load_truth
@@ -92,8 +92,8 @@ def write_true_calibration(session) -> None:
     left = rectify_maps(t.K_left, t.D_left, rect.R1, rect.P1, rect.size)
     right = rectify_maps(t.K_right, t.D_right, rect.R2, rect.P2, rect.size)
     session.out_dir.mkdir(exist_ok=True)
-    save_maps(session.out_dir / "maps_full.npz", left, right, image_size=size)
-    atomic_write_json(session.out_dir / "calibration.json", {
+    save_maps(session.maps_path, left, right, image_size=size)
+    atomic_write_json(session.calibration_path, {
         "image_size": list(size), "calib_scale": 1.0, "K_left": t.K_left, "D_left": t.D_left, "K_right": t.K_right,
         "D_right": t.D_right, "R": t.R, "T": t.T_mm, "baseline_mm": float(np.linalg.norm(t.T_mm)), "R1": rect.R1,
         "R2": rect.R2, "P1": rect.P1, "P2": rect.P2, "Q": rect.Q, "rectified_size": list(rect.size)})

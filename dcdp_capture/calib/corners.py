@@ -1,7 +1,7 @@
 """Checkerboard corners of calibration pairs, at the calibration scale.
 
 Each image is read in grey, resized by the calibration scale with ``cv2.INTER_AREA`` (so the
-pixel-centre rule of DESIGN.md holds: x_small = (x_full + 0.5)·s − 0.5), and searched with
+pixel-centre rule of docs/design.md holds: x_small = (x_full + 0.5)·s − 0.5), and searched with
 ``findChessboardCornersSB``; where that fails, the classic ``findChessboardCorners`` refined by
 ``cornerSubPix``. A pair is usable only when both sides are found; otherwise it is rejected
 with the reason. Pairs are processed in parallel threads (OpenCV releases the GIL).

@@ -98,7 +98,7 @@ def _std_full(std: dict[str, float], s: float) -> dict[str, float]:
 
 
 def calibration_dict(cal: Calibration, *, nominal_baseline_mm: float | None = None, provenance: dict | None = None) -> dict[str, Any]:
-    """The calibration.json document (DESIGN.md keys, plus stds, nominal comparison, swap flag)."""
+    """The calibration.json document (docs/design.md keys, plus stds, nominal comparison, swap flag)."""
     st, s = cal.stereo, cal.scale
     doc: dict[str, Any] = {
         "image_size": list(cal.full_size),

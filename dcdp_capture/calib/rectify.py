@@ -1,6 +1,6 @@
 """Intrinsics from calibration scale to full resolution, stereo rectification, remap maps.
 
-Resizing by s with INTER_AREA maps x_small = (x_full + 0.5)·s − 0.5 (DESIGN.md), so a camera
+Resizing by s with INTER_AREA maps x_small = (x_full + 0.5)·s − 0.5 (docs/design.md), so a camera
 calibrated on resized images has, at full resolution, fx' = fx/s, cx' = (cx + 0.5)/s − 0.5,
 and the same distortion coefficients (they act on normalised coordinates). Rectification is
 computed from these full-resolution matrices and the maps are made at full resolution from

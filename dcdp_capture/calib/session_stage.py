@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import cv2
 import numpy as np
@@ -20,14 +20,13 @@ from ..errors import SessionError
 from ..fsutil import atomic_path, atomic_write_json, provenance, sha256_file
 from ..imageio import read_image, write_image
 from ..locks import writes_session
+from ..progress import Say
 from ..session import Session
 from . import report as rep
 from .pipeline import calibrate_images, calibration_dict
 from .rectify import load_maps, remap, save_maps
 from .residual import assess, pair_residual
 from .stereo import CalibrationError
-
-Say = Callable[[str], None]
 
 
 def _quiet(_m: str) -> None:
@@ -66,13 +65,12 @@ def calibrate_session(session: Session, *, force: bool = False, report: bool = T
     cfg = session.config
     ids = session.complete_pairs("calib")
     missing = session.inventory().missing_sides
-    out = session.out_dir
-    cal_path, maps_path, corners_path = out / "calibration.json", out / "maps_full.npz", out / "corners.npz"
+    cal_path, maps_path, corners_path = session.calibration_path, session.maps_path, session.corners_path
     digest = _inputs_hash(session, ids)
     old = _read_json(cal_path)
     if not force and old and old.get("provenance", {}).get("calib_inputs_sha256") == digest and _maps_ok(maps_path) and corners_path.exists():
         say("calibrate: outputs are complete and the inputs unchanged; skipping (use --force to redo).")
-        if report and not (out / "report" / "index.html").exists():
+        if report and not (session.report_dir / "index.html").exists():
             write_report(session, old, say)
         return {**old, "skipped": True}
     with session.update_manifest() as m:
@@ -113,7 +111,7 @@ def calibrate_session(session: Session, *, force: bool = False, report: bool = T
 
 
 def load_calibration(session: Session) -> dict[str, Any]:
-    path = session.out_dir / "calibration.json"
+    path = session.calibration_path
     doc = _read_json(path)
     if doc is None:
         raise SessionError(f"{path} is missing or unreadable; run `dcdp calibrate {session.root}` first.")
@@ -132,26 +130,26 @@ def _rectified_calib_pair(session: Session, doc: dict[str, Any], maps: dict[str,
 
 def write_report(session: Session, doc: dict[str, Any], say: Say = _quiet, stage: str = "calibrate") -> Path:
     """out/report/: figures from calibration.json, corners.npz, maps and residuals.json if present."""
-    rdir = session.out_dir / "report"
+    rdir = session.report_dir
     figures: list[tuple[str, str]] = []
-    with np.load(session.out_dir / "corners.npz") as data:
+    with np.load(session.corners_path) as data:
         corners = {str(i): (data[f"{i}_left"], data[f"{i}_right"]) for i in data["ids"]}
     rep.fig_coverage(rdir / "coverage.png", corners, tuple(doc["calib_size"]))
     figures.append(("Corner coverage per camera", "coverage.png"))
     rep.fig_per_view(rdir / "per_view_rms.png", doc["per_view_rms_calib_px"], doc["views_rejected"])
     figures.append(("Per-view RMS", "per_view_rms.png"))
-    pair = _rectified_calib_pair(session, doc, load_maps(session.out_dir / "maps_full.npz"))
+    pair = _rectified_calib_pair(session, doc, load_maps(session.maps_path))
     if pair is not None:
         small = [cv2.resize(p, None, fx=min(1.0, 800 / p.shape[1]), fy=min(1.0, 800 / p.shape[1]), interpolation=cv2.INTER_AREA) for p in pair]
         rep.fig_rectified(rdir / "rectified_pair.png", *small)
         figures.append(("A rectified pair with epipolar lines", "rectified_pair.png"))
     rep.fig_baseline(rdir / "baseline.png", doc)
     figures.append(("Baseline vs nominal", "baseline.png"))
-    res = _read_json(session.out_dir / "rectified" / "residuals.json")
-    if res and res.get("calibration_sha256") == sha256_file(session.out_dir / "calibration.json"):
+    res = _read_json(session.rectified_dir / "residuals.json")
+    if res and res.get("calibration_sha256") == sha256_file(session.calibration_path):
         rep.fig_session_residuals(rdir / "residuals_session.png", res["pairs"], res["assessment"]["max_misalignment_px"])
         figures.append(("Residual misalignment per scene pair", "residuals_session.png"))
-        vec = session.out_dir / "rectified" / "residual_vectors.npz"
+        vec = session.rectified_dir / "residual_vectors.npz"
         if vec.exists():
             with np.load(vec) as data:
                 rep.fig_residual_vectors(rdir / "residual_vectors.png", data["points"], data["dy"], tuple(doc["rectified_size"]),
@@ -182,9 +180,9 @@ def rectify_session(session: Session, *, force: bool = False, full: bool = False
     """Rectify every scene pair, measure its residual misalignment, flag pairs and drift."""
     say = progress or _quiet
     doc = load_calibration(session)
-    cal_sha = sha256_file(session.out_dir / "calibration.json")
-    maps = load_maps(session.out_dir / "maps_full.npz")
-    rdir = session.out_dir / "rectified"
+    cal_sha = sha256_file(session.calibration_path)
+    maps = load_maps(session.maps_path)
+    rdir = session.rectified_dir
     res_path = rdir / "residuals.json"
     old = _read_json(res_path) if not force else None
     cached = {p["pair_id"]: p for p in old["pairs"]} if old and old.get("calibration_sha256") == cal_sha else {}
@@ -204,7 +202,7 @@ def rectify_session(session: Session, *, force: bool = False, full: bool = False
 def _rectify_pairs(session: Session, doc: dict[str, Any], cal_sha: str, maps: dict[str, np.ndarray], ids: list[str],
                    cached: dict[str, Any], full: bool, say: Say) -> dict[str, Any]:
     cfg = session.config.calibration
-    rdir = session.out_dir / "rectified"
+    rdir = session.rectified_dir
     results, worst = [], None
     for n, pid in enumerate(ids, 1):
         preview_path = rdir / f"{pid}.jpg"
@@ -229,7 +227,8 @@ def _rectify_pairs(session: Session, doc: dict[str, Any], cal_sha: str, maps: di
         atomic_write_json(rdir / "residuals.json", {"calibration_sha256": cal_sha, "complete": False, "pairs": results})
         if worst is None or (r.n_matches and r.systematic_dy_px > worst.systematic_dy_px):
             worst = r
-        say(f"rectify: {n}/{len(ids)} pair {pid}: {r.n_matches} matches, median dy {r.median_dy_px:+.3f} px, RMS {r.rms_dy_px:.3f} px, systematic {r.systematic_dy_px:.3f} px")
+        say(f"rectify: {n}/{len(ids)} pair {pid}: {r.n_matches} matches, median dy {r.median_dy_px:+.3f} px, "
+            f"RMS {r.rms_dy_px:.3f} px, systematic {r.systematic_dy_px:.3f} px")
     assessment = assess([_Res(p) for p in results], cfg.max_misalignment_px, cfg.drift_px)
     vec_path = rdir / "residual_vectors.npz"
     if worst is not None and worst.systematic_dy_px >= _kept_worst(vec_path, cached):
@@ -237,7 +236,7 @@ def _rectify_pairs(session: Session, doc: dict[str, Any], cal_sha: str, maps: di
             np.savez(fh, pair_id=np.array(worst.pair_id), points=worst.points, dy=worst.dy,
                      systematic_dy_px=np.array(worst.systematic_dy_px))
     out = {"calibration_sha256": cal_sha, "complete": True, "pairs": results, "assessment": assessment,
-           "provenance": provenance({"calibration": session.out_dir / "calibration.json"})}
+           "provenance": provenance({"calibration": session.calibration_path})}
     atomic_write_json(rdir / "residuals.json", out)
     with session.update_manifest() as m:
         for pid in ids:
@@ -247,7 +246,8 @@ def _rectify_pairs(session: Session, doc: dict[str, Any], cal_sha: str, maps: di
             m.unflag_pair("scenes", pid, "drift")
             p = next(q for q in results if q["pair_id"] == pid)
             if pid in assessment["misaligned"]:
-                m.flag_pair("scenes", pid, "misaligned", {"systematic_dy_px": p["systematic_dy_px"], "rms_dy_px": p["rms_dy_px"], "median_dy_px": p["median_dy_px"]})
+                dy = {k: p[k] for k in ("systematic_dy_px", "rms_dy_px", "median_dy_px")}
+                m.flag_pair("scenes", pid, "misaligned", dy)
             if pid in assessment["drift_pairs"]:
                 m.flag_pair("scenes", pid, "drift", {"dy_change_px": assessment["drift_pairs"][pid]})
         m.set_stage("rectify", "done", pairs=len(ids), misaligned=sorted(assessment["misaligned"]),

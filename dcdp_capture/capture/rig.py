@@ -14,7 +14,7 @@ from ..config import PhonesConfig
 from ..session import Session
 from .adb import Adb
 from .run import DEFAULT_COUNT, Capture, CaptureResult, Clock
-from .simrig import SIM_DIR, SIM_SERIALS, SimHardware, SimRigScenes, SimTrigger
+from .sim.rig import SIM_DIR, SIM_SERIALS, SimHardware, SimRigScenes, SimTrigger
 from .sources import PhotoSource, make_sources
 from .sync import measure_offset, unmeasured
 from .trigger import AdbTrigger, ManualTrigger, Trigger, UsbRelayTrigger

@@ -1,6 +1,6 @@
 """The triggers, behind one interface: ``usb`` (relay on the shutter line), ``adb``, ``manual``.
 
-(``sim``, the simulated rig, is in :mod:`.simrig`: a USB trigger over a simulated relay.)
+(``sim``, the simulated rig, is in :mod:`.sim.rig`: a USB trigger over a simulated relay.)
 
 A trigger makes both phones take one photo. It does not collect the photos: capture waits
 for them to appear on the phones, however they were taken, so every trigger goes through
@@ -57,7 +57,7 @@ class UsbRelayTrigger(Trigger):
     """Closes relay ``channel`` of a HID USB relay board for ``pulse_ms``: the wired remotes fire.
 
     ``backend`` is a pyusb backend (``usb.backend.IBackend``) for ``usb.core.find``; None is
-    libusb, a :class:`~dcdp_capture.capture.relay_sim.SimRelayBackend` is the simulator.
+    libusb, a :class:`~dcdp_capture.capture.sim.relay.SimRelayBackend` is the simulator.
     """
 
     name = "usb"

@@ -18,9 +18,8 @@ from .options import device_option, emit_json, force_option, json_option, progre
 @json_option
 def build_gt(session: Session, backproject: str | None, model: str | None, device: str, workers: int, force: bool, as_json: bool) -> None:
     """Rectify, stereo, back to the original left plane, crop, write out/shards/*.h5."""
-    from ..gt.build import build_session
-
     from ..errors import DcdpError
+    from ..gt.build import build_session
 
     summary = build_session(session, method=backproject, model=model, device=device, workers=workers, force=force, progress=progress)
     # paths that paste into the next command from any folder (the summary's own are session-relative)

@@ -10,7 +10,8 @@ from .options import emit_json, json_option, progress, size_option
 
 
 @click.command()
-@click.option("--out", "out_dir", default="demo_out", show_default=True, type=click.Path(file_okay=False, path_type=Path), help="Folder for the demo session and its summary.")
+@click.option("--out", "out_dir", default="demo_out", show_default=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder for the demo session and its summary.")
 @size_option("640x480", "Image size of the simulated phones.")
 @click.option("--calib-views", default=20, show_default=True, type=click.IntRange(6, 200), help="Checkerboard pairs to capture.")
 @click.option("--pairs", default=6, show_default=True, type=click.IntRange(1, 500), help="Scene pairs to capture.")

@@ -74,7 +74,8 @@ def train(data, out_dir, model, stage, cmtl, stage_checkpoint, init_dp, init_rgb
         return
     if not data or out_dir is None:
         raise click.UsageError("--data and --out are required (except with --dry-run).")
-    from ..difuse.trainer import TrainConfig, train as run_train
+    from ..difuse.trainer import TrainConfig
+    from ..difuse.trainer import train as run_train
 
     cfg = TrainConfig(model=model, crop_wh=size, epochs=epochs, batch_size=batch_size, lr=lr, seed=seed, lam=lam, lam_delay=lam_delay,
                       alignment=alignment, trim=trim, confidence_weight=confidence_weight, rgb_pretrained=rgb_pretrained, device=device, workers=workers,

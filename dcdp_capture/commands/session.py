@@ -79,8 +79,8 @@ def show(session: Session, as_json: bool) -> None:
             click.echo(f"  {item['kind']}/{item['pair_id']}: {flags}")
     else:
         click.echo("flagged pairs: none")
-    made = [p for p in (session.out_dir / "report" / "index.html", session.out_dir / "report" / "build" / "index.html") if p.is_file()]
-    made += sorted((session.out_dir / "shards").glob("*.h5")) if (session.out_dir / "shards").is_dir() else []
+    made = [p for p in (session.report_dir / "index.html", session.report_dir / "build" / "index.html") if p.is_file()]
+    made += sorted((session.shards_dir).glob("*.h5")) if (session.shards_dir).is_dir() else []
     if made:
         click.echo("outputs:")
         for path in made:

@@ -58,7 +58,7 @@ def simulate(session_arg: str, pairs: int, calib_views: int, size: tuple[int, in
 @click.option("--f-number", default=0.25, show_default=True, type=click.FloatRange(0.0, min_open=True),
               help="Virtual aperture: scales the DP disparity (0.25 gives ~1-3 px; the S23's f/2.2 ~0.1 px).")
 @click.option("--dp-axis", default="x", show_default=True, type=click.Choice(["x", "y"]), help="Axis of the DP disparity.")
-@click.option("--dp-sign", default=1, show_default=True, type=click.Choice(["1", "-1"]), help="Its sign (DESIGN.md).")
+@click.option("--dp-sign", default=1, show_default=True, type=click.Choice(["1", "-1"]), help="Its sign (docs/design.md).")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of the scenes.")
 @click.option("--first", default=1, show_default=True, type=click.IntRange(1), help="Number of the first scene (another range of one seed).")
 @click.option("--force", is_flag=True, help="Replace OUT if it exists.")

@@ -24,7 +24,7 @@ import torch
 from torch import nn
 
 from ..errors import ConfigError
-from .blocks import ConvBnAct
+from .blocks import ConvBnAct, check_inputs
 from .configs import replace_checked
 from .decoder import UNetDecoder
 
@@ -88,8 +88,6 @@ class DPNet(nn.Module):
         self.decoder = UNetDecoder(widths[-1], widths[:-1], tuple(dec))
 
     def forward(self, rgb, dp_left=None, dp_right=None) -> list[torch.Tensor]:
-        from .model import check_inputs
-
         check_inputs(rgb, dp_left, dp_right, need_rgb=True, need_dp=True)
         x = torch.cat([rgb, dp_left, dp_right], 1)
         if self.config.normalize_inputs:

@@ -148,6 +148,19 @@ class ResidualConvModule(nn.Module):
         return self.act(x + self.body(x))
 
 
-def count_parameters(module: nn.Module) -> int:
-    """Number of trainable parameters (what the paper's '9.9 M' counts)."""
-    return sum(p.numel() for p in module.parameters() if p.requires_grad)
+def check_inputs(rgb: torch.Tensor | None, dp_left: torch.Tensor | None, dp_right: torch.Tensor | None,
+                 need_rgb: bool, need_dp: bool) -> None:
+    """Shapes checked once, at the model's entry: rgb (B, 3, H, W), DP views (B, 1, H, W)."""
+    ref = None
+    if need_rgb:
+        if rgb is None or rgb.ndim != 4 or rgb.shape[1] != 3:
+            raise ValueError(f"rgb must be (B, 3, H, W), got {None if rgb is None else tuple(rgb.shape)}")
+        ref = (rgb.shape[0], rgb.shape[-2], rgb.shape[-1])
+    if need_dp:
+        for name, t in (("dp_left", dp_left), ("dp_right", dp_right)):
+            if t is None or t.ndim != 4 or t.shape[1] != 1:
+                raise ValueError(f"{name} must be (B, 1, H, W), got {None if t is None else tuple(t.shape)}")
+            here = (t.shape[0], t.shape[-2], t.shape[-1])
+            if ref is not None and here != ref:
+                raise ValueError(f"{name} is {tuple(t.shape)} but the other inputs are (B, H, W) = {ref}")
+            ref = here

@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .blocks import ConvBnAct, Conv2dSame
+from .blocks import Conv2dSame, ConvBnAct
 
 
 class DecoderBlock(nn.Module):

@@ -3,19 +3,19 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
 
 from ..fsutil import atomic_path, atomic_write_json, atomic_write_text, provenance
+from ..progress import Say, Steps
 from ..shards.dataset import ShardDataset
-from ..progress import Steps
+from .checkpoint import load_checkpoint
 from .metrics import center_crop, dp_metrics, mean_metrics
 from .protocols import scored_arrays
-from .trainer import load_checkpoint, model_inputs
+from .trainer import model_inputs
 
-Say = Callable[[str], None]
 METRIC_NAMES = {"one_minus_srcc": "1-SRCC", "aiwe1": "AIWE(1)", "aiwe2": "AIWE(2)"}
 
 

@@ -29,7 +29,7 @@ import logging
 import time
 import warnings
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -37,8 +37,8 @@ from torch import nn
 
 from ..errors import DcdpError
 from ..fsutil import atomic_write_bytes, provenance
+from ..progress import Say
 
-Say = Callable[[str], None]
 OPSET = 18
 TOLERANCE = 1e-4  # max |onnxruntime − torch| on outputs in (0, 1)
 INPUT_CHANNELS = {"rgb": 3, "dp_left": 1, "dp_right": 1}
@@ -156,7 +156,7 @@ def read_metadata(onnx_path: Path) -> dict[str, str]:
 def export_onnx(checkpoint: Path, onnx_path: Path, size_hw: tuple[int, int] = (96, 128), opset: int = OPSET,
                 verify: bool = True, force: bool = False, progress: Say | None = None) -> dict[str, Any]:
     """Export ``checkpoint`` to ``onnx_path``; returns names, shapes, the check's max differences, timings."""
-    from .trainer import load_checkpoint
+    from .checkpoint import load_checkpoint
 
     say = progress or (lambda _m: None)
     require_export_packages()

@@ -17,7 +17,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .blocks import ConvBnAct, Conv2dSame
+from .blocks import Conv2dSame, ConvBnAct
 
 
 def check_maps(maps: tuple[torch.Tensor, ...], inputs: int) -> None:

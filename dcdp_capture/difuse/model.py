@@ -26,29 +26,13 @@ import dataclasses
 import torch
 from torch import nn
 
-from .blocks import count_parameters
+from ..devices import count_parameters
 from .ablations import build_dp_encoder, build_fusion, fusion_inputs, fusion_stages
+from .baselines import DPNet, DPNetConfig
+from .blocks import check_inputs
 from .configs import MODEL_NAMES, PRESETS, DiFuseConfig, default_config
 from .decoder import UNetDecoder
 from .encoders import DPMerge, RGBEncoder
-
-
-def check_inputs(rgb: torch.Tensor | None, dp_left: torch.Tensor | None, dp_right: torch.Tensor | None,
-                 need_rgb: bool, need_dp: bool) -> None:
-    """Shapes checked once, at the model's entry: rgb (B, 3, H, W), DP views (B, 1, H, W)."""
-    ref = None
-    if need_rgb:
-        if rgb is None or rgb.ndim != 4 or rgb.shape[1] != 3:
-            raise ValueError(f"rgb must be (B, 3, H, W), got {None if rgb is None else tuple(rgb.shape)}")
-        ref = (rgb.shape[0], rgb.shape[-2], rgb.shape[-1])
-    if need_dp:
-        for name, t in (("dp_left", dp_left), ("dp_right", dp_right)):
-            if t is None or t.ndim != 4 or t.shape[1] != 1:
-                raise ValueError(f"{name} must be (B, 1, H, W), got {None if t is None else tuple(t.shape)}")
-            here = (t.shape[0], t.shape[-2], t.shape[-1])
-            if ref is not None and here != ref:
-                raise ValueError(f"{name} is {tuple(t.shape)} but the other inputs are (B, H, W) = {ref}")
-            ref = here
 
 
 def _normalize(x: torch.Tensor, cfg: DiFuseConfig) -> torch.Tensor:
@@ -142,8 +126,6 @@ def create_model(name: str = "difuse", **overrides) -> nn.Module:
         base, preset = PRESETS[name]
         return create_model(base, **{**preset, **overrides})
     if name == "dpnet":
-        from .baselines import DPNet, DPNetConfig
-
         return DPNet(DPNetConfig().replace(**overrides))
     if name not in MODELS:
         raise ConfigError(f"unknown model {name!r}; choose one of {', '.join(MODEL_NAMES)}.")

@@ -15,27 +15,26 @@ import csv
 import dataclasses
 import hashlib
 import math
-import pickle
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
 from torch.utils.data import DataLoader, Subset
 
-from ..devices import torch_device
-from . import distributed as ddp
 from ..errors import DcdpError
 from ..fsutil import atomic_path, atomic_write_json, atomic_write_text, provenance
+from ..progress import Say
 from ..shards import ShardError
 from ..shards.dataset import ShardDataset
+from . import distributed as ddp
+from .checkpoint import init_from_stages, save_checkpoint
 from .losses import DeepSupervisionLoss, lam_schedule
 from .metrics import dp_metrics, mean_metrics
 from .model import create_model
 
-Say = Callable[[str], None]
 LOG_FIELDS = ("epoch", "step", "lr", "train_loss", "val_loss", "val_aiwe1", "val_aiwe2", "val_one_minus_srcc", "seconds")
 
 
@@ -93,27 +92,6 @@ def split_indices(dataset: ShardDataset, val_fraction: float) -> tuple[list[int]
     return train, val
 
 
-def save_checkpoint(path: Path, model: torch.nn.Module, name: str, **extra: Any) -> None:
-    record = {"model_name": name, "model_config": dataclasses.asdict(model.config), "state_dict": model.state_dict(), **extra}
-    with atomic_path(path) as tmp:
-        torch.save(record, tmp)
-
-
-def load_checkpoint(path: str | Path, device: str = "cpu") -> tuple[torch.nn.Module, dict[str, Any]]:
-    """A model from a checkpoint written by :func:`save_checkpoint`, in eval mode."""
-    path = Path(path)
-    try:
-        record = torch.load(path, map_location=torch_device(device), weights_only=False)
-        config = {k: (tuple(v) if isinstance(v, list) else v) for k, v in record["model_config"].items() if k != "variant"}
-        model = create_model(record["model_name"], **config)
-        model.load_state_dict(record["state_dict"])
-    except FileNotFoundError:
-        raise DcdpError(f"{path}: no such checkpoint.") from None
-    except (pickle.UnpicklingError, KeyError, RuntimeError, EOFError, ValueError, TypeError) as exc:
-        raise DcdpError(f"{path}: not a dcdp DiFuse checkpoint ({type(exc).__name__}: {str(exc)[:120]}).") from None
-    return model.to(torch_device(device)).eval(), record
-
-
 def loss_weight(batch: dict[str, torch.Tensor], use_confidence: bool, device: torch.device) -> torch.Tensor | None:
     """The batch's confidence (B, 1, H, W) as the loss weight, when it has one and the run uses it."""
     return batch["confidence"].to(device) if use_confidence and "confidence" in batch else None
@@ -165,8 +143,6 @@ def train(data: list[Path], out_dir: Path, cfg: TrainConfig, progress: Say | Non
     # last.pt replaces everything (so `--rgb-pretrained auto` does not go online to continue a run)
     rgb_init = None if last.exists() else imagenet_init(model, cfg, say)
     if cfg.init_dp or cfg.init_rgb:  # CmTL joint stage (a resumed run loads last.pt over it below)
-        from .cmtl import init_from_stages
-
         init_from_stages(model, cfg.init_dp, cfg.init_rgb, say)
     model = model.to(device)
     net = ddp.wrap_model(model, ctx)  # what the training step calls; `model` is for checkpoints
@@ -227,7 +203,8 @@ def train(data: list[Path], out_dir: Path, cfg: TrainConfig, progress: Say | Non
         train_loss = ddp.mean_across(float(np.mean(losses)), ctx)
         # validation and files on rank 0 only (its model equals every rank's); the others wait in broadcast
         row = {"epoch": epoch + 1, "step": step, "lr": optimizer.param_groups[0]["lr"], "train_loss": train_loss,
-               **(validate(model, val_loader, val_loss_fn, device, cfg.confidence_weight) if ctx.is_main else {}), "seconds": round(time.perf_counter() - t0, 2)}
+               **(validate(model, val_loader, val_loss_fn, device, cfg.confidence_weight) if ctx.is_main else {}),
+               "seconds": round(time.perf_counter() - t0, 2)}
         if ctx.is_main:
             _save_epoch(out_dir, model, cfg, optimizer, scaler if amp else None, epoch, step, best, rows + [row], attrs, rgb_init)
         row = ddp.broadcast(row, ctx)

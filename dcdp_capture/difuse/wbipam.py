@@ -5,7 +5,7 @@ strips along that axis (DiFuse-Net, Swami et al. 2025, arXiv:2506.14709; the par
 attention itself is PAM of Wang et al., CVPR 2019, "Learning Parallax Attention for Stereo
 Image Super-Resolution").
 
-Layout. Images stay upright (DESIGN.md): the module takes ``axis`` ("x" | "y") and ``sign``
+Layout. Images stay upright (docs/design.md): the module takes ``axis`` ("x" | "y") and ``sign``
 (+1 | -1) and maps its inputs into a canonical frame where the disparity runs along the last
 axis (W) with positive sign: transpose H and W for ``axis="y"``, flip W for ``sign=-1``. All
 of its layers, convolutions included, run in that frame and the result is mapped back, so

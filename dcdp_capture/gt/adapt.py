@@ -18,20 +18,19 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 from ..config import AdaptConfig, GtConfig
 from ..errors import SessionError
 from ..fsutil import atomic_write_json, provenance, sha256_file
 from ..imageio import read_rgb8
 from ..locks import writes_session
+from ..progress import Say
 from ..session import Session
 from ..stereo.adapt import AdaptPair, adapt, proxy_labels
 from ..stereo.backends import DisparityBackend, NetworkBackend
 from .pair import load_geometry
 from .rectified import StereoInputs, stereo_inputs
 
-Say = Callable[[str], None]
 # the [gt] keys that change what the network is adapted on
 GT_KEYS = ("stereo_scale", "stereo_max_mpx", "stereo_max_scale", "row_align", "row_align_min_px", "min_depth_m")
 
@@ -88,7 +87,7 @@ def _adapt_key(session: Session, base: NetworkBackend, ids: list[str], cfg: Adap
     record = {
         "base": f"{base.model.cfg.name}:{base.weights_sha256}",
         "pairs": files,
-        "calibration": sha256_file(session.out_dir / "calibration.json"),
+        "calibration": sha256_file(session.calibration_path),
         "adapt": dataclasses.asdict(cfg),
         "gt": {k: getattr(gt, k) for k in GT_KEYS},
     }
@@ -114,7 +113,7 @@ def adapt_session(
     if not chosen:
         raise SessionError(f"{session.root} has no complete scene pairs to adapt the network on.")
     key = _adapt_key(session, base, chosen, cfg, gt)
-    folder = session.out_dir / "adapt" / key[:16]
+    folder = session.adapt_dir / key[:16]
     path = folder / "model.pt"
     if path.is_file() and not force:
         say(f"adapt: reusing {session.rel(path)} (same weights, pairs and settings)")
@@ -137,7 +136,7 @@ def adapt_session(
     info = {"key": key, "base": base.identity, "pairs": chosen, "adapt": dataclasses.asdict(cfg),
             "gt": {k: getattr(gt, k) for k in GT_KEYS}, "stereo_scale": inputs.scale, "max_disp_small_px": inputs.max_disp,
             "proxy_share": [round(float(p.valid.mean()), 4) for p in pairs], "seconds": round(time.time() - t0, 1)}
-    save_checkpoint(path, model, adapted=info, provenance=provenance({"calibration": session.out_dir / "calibration.json"}))
+    save_checkpoint(path, model, adapted=info, provenance=provenance({"calibration": session.calibration_path}))
     atomic_write_json(folder / "adapt.json", {**info, "provenance": provenance()})
     say(f"adapt: wrote {session.rel(path)} in {info['seconds']:.0f} s")
     return AdaptResult(path, key, chosen, False, time.time() - t0)

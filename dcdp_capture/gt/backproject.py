@@ -14,7 +14,7 @@ Two ways to find that rectified point:
   phone image (see :func:`sign_method_error`).
 
 Depth: in the rectified frame Z_rect = f_rect · B / d; the 3-D point is rotated back by R1ᵀ and its
-z is the depth along the original left axis (DESIGN.md, Conventions).
+z is the depth along the original left axis (docs/design.md, Conventions).
 """
 
 from __future__ import annotations
@@ -130,7 +130,8 @@ def sign_method_error(size_wh: tuple[int, int], K: np.ndarray, D: np.ndarray, R1
     width, height = size_wh
     pts = np.stack(np.meshgrid(np.arange(0, width, step_px, dtype=np.float64), np.arange(0, height, step_px, dtype=np.float64)), -1)
     pts = pts.reshape(-1, 1, 2)
-    exact = rectify_points(pts[:, 0, :], np.asarray(K, np.float64), np.asarray(D, np.float64), np.asarray(R1, np.float64), np.asarray(P1, np.float64))[:, None, :]
-    approx = _rectify_points_sign(pts, np.asarray(K, np.float64), np.asarray(D, np.float64), R1, P1)
+    K, D, R1, P1 = (np.asarray(a, np.float64) for a in (K, D, R1, P1))
+    exact = rectify_points(pts[:, 0, :], K, D, R1, P1)[:, None, :]
+    approx = _rectify_points_sign(pts, K, D, R1, P1)
     err = np.linalg.norm((exact - approx)[:, 0, :], axis=1)
     return {"median_px": float(np.median(err)), "p95_px": float(np.percentile(err, 95)), "max_px": float(err.max())}

@@ -16,7 +16,7 @@ import os
 import zipfile
 from concurrent.futures import as_completed
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -25,6 +25,7 @@ from ..config import differs_from_defaults
 from ..errors import DcdpError, SessionError
 from ..fsutil import atomic_path, provenance, sha256_file
 from ..locks import writes_session
+from ..progress import Say
 from ..session import Session
 from ..shards import ShardReader, ShardWriter, checksum_problems
 from ..workers import worker_pool
@@ -32,7 +33,6 @@ from .adapt import network_of
 from .backproject import sign_method_error
 from .pair import GtSample, build_pair, load_geometry
 
-Say = Callable[[str], None]
 SAMPLE_KEYS = ("rgb", "dp_left", "dp_right", "disparity", "inv_depth", "mask", "confidence")
 
 
@@ -45,7 +45,7 @@ def pair_key(session: Session, pair_id: str, method: str, model: str) -> str:
     files += [session.dp_path(pair_id, s) for s in ("left", "right")] + [session.mask_path(pair_id)]
     record = {
         "files": [sha256_file(p) if p is not None and p.exists() else None for p in files],
-        "calibration": sha256_file(session.out_dir / "calibration.json"),
+        "calibration": sha256_file(session.calibration_path),
         "method": method,
         "model": model,
         "gt": dataclasses.asdict(session.config.gt),
@@ -72,7 +72,7 @@ def rejected_pairs(session: Session) -> set[str]:
 
 
 def _pair_path(session: Session, pair_id: str) -> Path:
-    return session.out_dir / "pairs" / f"{pair_id}.npz"
+    return session.pairs_dir / f"{pair_id}.npz"
 
 
 def _stored_key(path: Path) -> str | None:
@@ -148,7 +148,7 @@ def build_session(
     method = method or cfg.gt.backproject
     model = model or cfg.gt.stereo_model
     calib = load_calibration(session)  # fail early and clearly if calibrate has not run
-    if not (session.out_dir / "maps_full.npz").is_file():
+    if not (session.maps_path).is_file():
         raise SessionError(f"{session.out_dir / 'maps_full.npz'} is missing; run `dcdp calibrate {session.root}` first.")
     from ..stereo.backends import get_backend
 
@@ -248,8 +248,8 @@ def _shard_attrs(session: Session, first: Path, method: str, stereo: dict[str, s
         "dp_sign": cfg.dp.sign,
         "dp_black_level": cfg.dp.black_level,
         "dp_white_level": cfg.dp.white_level,
-        "provenance": provenance({"calibration": session.out_dir / "calibration.json"}),
-        "calibration_sha256": sha256_file(session.out_dir / "calibration.json"),
+        "provenance": provenance({"calibration": session.calibration_path}),
+        "calibration_sha256": sha256_file(session.calibration_path),
         "baseline_mm": float(calib["baseline_mm"]),
         "f_rect_px": float(P1[0, 0]),
         "crop_px": cfg.gt.crop_px,
@@ -264,7 +264,7 @@ def write_shards(session: Session, ids: list[str], keys: dict[str, str], method:
     """Group built pairs into shards of ``[shards] samples_per_shard``; a shard whose pairs' keys are
     unchanged and whose contents still match their checksums is kept (``force``: every one rewritten)."""
     per = session.config.shards.samples_per_shard
-    out = session.out_dir / "shards"
+    out = session.shards_dir
     out.mkdir(parents=True, exist_ok=True)
     groups = [ids[i : i + per] for i in range(0, len(ids), per)]
     paths = [out / f"{session.name}-{k:03d}.h5" for k in range(len(groups))]

@@ -9,14 +9,14 @@ so a mask painted on it in any editor lines up pixel for pixel. Tints:
 * the ``[gt] crop_px`` border, never in the dataset: darkened.
 
 The built sample lives on the cropped DP grid; a full-resolution pixel u looks up the output pixel
-x = (u + 0.5)·s − 0.5 − crop (the pixel-centre rule, DESIGN.md), nearest.
+x = (u + 0.5)·s − 0.5 − crop (the pixel-centre rule, docs/design.md), nearest.
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import cv2
 import numpy as np
@@ -24,10 +24,10 @@ import numpy as np
 from ..errors import SessionError
 from ..fsutil import atomic_path, atomic_write_json, provenance, sha256_file
 from ..imageio import read_image, read_rgb8, write_image
+from ..progress import Say
 from ..session import Session
 from .masks import drawn_pixels
 
-Say = Callable[[str], None]
 THUMB_W = 480
 
 
@@ -66,7 +66,7 @@ def overlay(left: np.ndarray, disparity: np.ndarray, mask: np.ndarray, crop_dp: 
 
 
 def _built_pairs(session: Session) -> list[str]:
-    ids = [pid for pid in session.complete_pairs("scenes") if (session.out_dir / "pairs" / f"{pid}.npz").exists()]
+    ids = [pid for pid in session.complete_pairs("scenes") if (session.pairs_dir / f"{pid}.npz").exists()]
     if not ids:
         raise SessionError(f"{session.root} has no built pairs to export; run `dcdp build-gt` first.")
     return ids
@@ -85,7 +85,7 @@ def _user_mask(session: Session, pair_id: str, size: tuple[int, int]) -> np.ndar
 def export_masks(session: Session, out: str | Path | None = None, *, force: bool = False, progress: Say | None = None) -> dict[str, Any]:
     """Write OUT/NNNN_overlay.png per built pair, OUT/contact_sheet.png and OUT/export.json."""
     say = progress or (lambda _m: None)
-    out = Path(out) if out is not None else session.out_dir / "masks_export"
+    out = Path(out) if out is not None else session.masks_export_dir
     out.mkdir(parents=True, exist_ok=True)
     ids = _built_pairs(session)
     record_path = out / "export.json"
@@ -97,7 +97,7 @@ def export_masks(session: Session, out: str | Path | None = None, *, force: bool
     thumbs: list[tuple[str, np.ndarray, float]] = []
     written = 0
     for pid in ids:
-        npz = session.out_dir / "pairs" / f"{pid}.npz"
+        npz = session.pairs_dir / f"{pid}.npz"
         mask_file = session.mask_path(pid)
         entry = {"pair_sha256": sha256_file(npz), "mask_sha256": sha256_file(mask_file) if mask_file.exists() else None}
         target = out / f"{pid}_overlay.png"

@@ -1,6 +1,6 @@
 """Manual masks: read what an operator drew in any editor, write ``masks/NNNN.png``.
 
-Contract (DESIGN.md): ``masks/NNNN.png`` is uint8 at the left RGB image's full, uncropped
+Contract (docs/design.md): ``masks/NNNN.png`` is uint8 at the left RGB image's full, uncropped
 resolution; non-zero = exclude from the ground truth. build-gt hashes the mask into the pair's
 key, so importing a new mask rebuilds that pair on the next run.
 
@@ -22,7 +22,7 @@ import re
 import shutil
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import cv2
 import numpy as np
@@ -31,9 +31,9 @@ from ..errors import ImageReadError, SessionError
 from ..fsutil import atomic_write_json, provenance, sha256_file
 from ..imageio import read_image, write_image
 from ..locks import writes_session
+from ..progress import Say
 from ..session import Session
 
-Say = Callable[[str], None]
 MASK_NAME = re.compile(r"^(\d{4})(?:_mask)?$", re.IGNORECASE)
 EXPORT_NAME = re.compile(r"^(\d{4}_overlay|contact_sheet)$", re.IGNORECASE)  # what `masks export` writes
 ASPECT_TOLERANCE = 0.02  # a mask of another shape was drawn on something else (e.g. a crop)

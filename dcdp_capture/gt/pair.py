@@ -1,6 +1,6 @@
 """One scene pair's ground truth: rectify, stereo, confidence, back-project, crop, resample.
 
-Data flow (DESIGN.md, "The pipeline"): the two RGB images are rectified with the session's maps;
+Data flow (docs/design.md, "The pipeline"): the two RGB images are rectified with the session's maps;
 stereo runs on the rectified pair by build-gt's rules (gt/rectified.py: row alignment, stereo
 scale, backend, trust mask); each pixel of the ORIGINAL left image looks up its rectified disparity
 (exact or sign back-projection) and gets its depth along the original optical axis; RGB and depth
@@ -75,7 +75,7 @@ class Geometry:
 
 def load_geometry(session: Session) -> Geometry:
     """The session's calibration.json and full-resolution maps (calibrate has run: else one sentence)."""
-    return Geometry(load_calibration(session), load_maps(session.out_dir / "maps_full.npz"))
+    return Geometry(load_calibration(session), load_maps(session.maps_path))
 
 
 @dataclass(frozen=True)

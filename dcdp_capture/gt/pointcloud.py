@@ -86,9 +86,9 @@ def load_built_sample(session: Session, pair_id: str) -> dict[str, Any]:
     """out/pairs/NNNN.npz of a built pair: sample arrays and ``K_out``; clear error when absent."""
     if not re.fullmatch(r"\d{4}", pair_id):
         raise SessionError(f"'{pair_id}' is not a pair id (four digits, e.g. 0001).")
-    path = session.out_dir / "pairs" / f"{pair_id}.npz"
+    path = session.pairs_dir / f"{pair_id}.npz"
     if not path.exists():
-        known = [p.stem for p in outputs(session.out_dir / "pairs", "*.npz")]
+        known = [p.stem for p in outputs(session.pairs_dir, "*.npz")]
         hint = f" (built pairs: {', '.join(known[:10])}{' ...' if len(known) > 10 else ''})" if known else ""
         raise SessionError(f"pair {pair_id} of {session.root} is not built{hint}; run `dcdp build-gt` first.")
     try:
@@ -106,7 +106,7 @@ def pair_pointcloud(session: Session, pair_id: str, out: str | Path, step: int =
     calib = load_calibration(session)
     D = np.asarray(calib["D_left"], np.float64)
     pts = sample_points(sample["inv_depth"], sample["mask"], sample["rgb"], sample["K_out"], D, step)
-    prov = provenance({"pair": session.out_dir / "pairs" / f"{pair_id}.npz", "calibration": session.out_dir / "calibration.json"})
+    prov = provenance({"pair": session.pairs_dir / f"{pair_id}.npz", "calibration": session.calibration_path})
     comments = [f"dcdp pointcloud of {session.name} pair {pair_id}: metres, original left camera frame (x right, y down, z forward)",
                 "provenance " + json.dumps(prov, sort_keys=True)]
     write_ply(out, pts, comments)

@@ -45,11 +45,11 @@ def _pair_figure(data: Any, pair_id: str, out_png: Path) -> None:
 
 
 def write_build_report(session: Session, ids: list[str], summary: dict[str, Any]) -> Path:
-    out = session.out_dir / "report" / "build"
+    out = session.report_dir / "build"
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     for n, pid in enumerate(ids):
-        with np.load(session.out_dir / "pairs" / f"{pid}.npz") as data:
+        with np.load(session.pairs_dir / f"{pid}.npz") as data:
             valid = float((data["sample_mask"] > 0).mean())
             if n < MAX_FIGURES:
                 _pair_figure(data, pid, out / f"pair_{pid}.png")

@@ -1,6 +1,6 @@
 """From the full-resolution original left plane onto the cropped DP grid.
 
-The DP views define the output grid: scale s_dp = W_dp / W_rgb (DESIGN.md). Resizing the whole
+The DP views define the output grid: scale s_dp = W_dp / W_rgb (docs/design.md). Resizing the whole
 full-resolution image to the DP size with INTER_AREA follows the pixel-centre rule exactly, and
 cropping ``round(crop_px · s_dp)`` DP pixels afterwards is the same as cropping crop_dp / s_dp
 full-resolution pixels: RGB, DP and depth stay aligned whatever s_dp is.

@@ -51,7 +51,9 @@ def pair_error_map_px(session: Session, pair_id: str, sample: dict[str, np.ndarr
     return np.where((sample["mask"] > 0) & ok, err, np.nan), ok
 
 
-def pair_errors_px(session: Session, pair_id: str, sample: dict[str, np.ndarray], f_rect_px: float, baseline_mm: float, image_size: tuple[int, int]) -> tuple[np.ndarray, float]:
+def pair_errors_px(
+    session: Session, pair_id: str, sample: dict[str, np.ndarray], f_rect_px: float, baseline_mm: float, image_size: tuple[int, int]
+) -> tuple[np.ndarray, float]:
     """(errors inside the mask, fraction of the truth-valid pixels the mask keeps)."""
     err, ok = pair_error_map_px(session, pair_id, sample, f_rect_px, baseline_mm, image_size)
     kept = np.isfinite(err)

@@ -20,7 +20,7 @@ os.environ.setdefault(EXR_ENV, "1")  # before cv2 decodes any EXR (see above)
 
 import json  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Any, Callable, Iterable, Iterator  # noqa: E402
+from typing import Any, Iterable, Iterator  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
@@ -28,8 +28,8 @@ import numpy as np  # noqa: E402
 from ..errors import DcdpError  # noqa: E402
 from ..fsutil import atomic_write_json  # noqa: E402
 from ..imageio import read_image, read_pfm  # noqa: E402
+from ..progress import Say  # noqa: E402
 
-Say = Callable[[str], None]
 DEPTH_SUFFIXES = (".png", ".npy", ".pfm", ".exr", ".tif", ".tiff")
 Sample = tuple[dict[str, np.ndarray], str, dict[str, Any]]  # (arrays, pair_id, meta)
 

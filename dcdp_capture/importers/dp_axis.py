@@ -9,7 +9,7 @@ median |shift|; ``ratio`` (larger / smaller) says how clear that is.
 
 Sign: along the DP axis, each tile's sub-pixel shift s of ``dp_right`` relative to ``dp_left``
 (``right(p + s) = left(p)``) is compared with the ground truth in that tile (Spearman rank
-correlation). DESIGN.md wants ``dp_sign * s`` to grow with depth, so the sign is that of the
+correlation). docs/design.md wants ``dp_sign * s`` to grow with depth, so the sign is that of the
 correlation between s and a map that grows with depth. |rho| says how sure it is.
 """
 

@@ -20,7 +20,7 @@ import json
 import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import cv2
 import numpy as np
@@ -28,9 +28,9 @@ import numpy as np
 from ..errors import DcdpError
 from ..fsutil import atomic_write_json, provenance
 from ..imageio import read_image
+from ..progress import Say
 from .dp_axis import axis_evidence, sign_evidence
 
-Say = Callable[[str], None]
 PIXEL4_BLACK = 1024
 PIXEL4_WHITE = 1024 + 2**14 - 1  # 14-bit data above a black level of 1024
 _VIEW = re.compile(r"^(?P<id>.+)_left\.(?P<ext>png|tif|tiff)$", re.IGNORECASE)

@@ -33,8 +33,7 @@ import numpy as np
 from ..difuse.protocols import GOOGLE_CROP_HW as OFFICIAL_CROP_HW  # the official evaluation's crop, one definition
 from ..fsutil import provenance
 from ..imageio import read_image
-from .common import (ImporterError, Say, Sample, check_aspect, counted, existing_import, read_confidence_file, resize_to,
-                     write_shards, write_summary)
+from .common import ImporterError, Sample, Say, check_aspect, counted, existing_import, read_confidence_file, resize_to, write_shards, write_summary
 from .dp_axis import axis_evidence, sign_evidence
 from .rgbd_folder import read_rgb
 

@@ -24,7 +24,7 @@ import h5py
 import numpy as np
 
 from ..fsutil import provenance
-from .common import ImporterError, Say, Sample, counted, existing_import, resize_to, scale_K, write_shards, write_summary
+from .common import ImporterError, Sample, Say, counted, existing_import, resize_to, scale_K, write_shards, write_summary
 
 NYU_HW = (480, 640)
 EIGEN_CROP = (44, 471, 40, 601)  # y0, y1, x0, x1 (0-based, end-exclusive)

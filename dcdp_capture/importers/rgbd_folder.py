@@ -23,8 +23,21 @@ import numpy as np
 
 from ..fsutil import provenance
 from ..imageio import read_image
-from .common import (DEPTH_SUFFIXES, ImporterError, Say, Sample, check_aspect, counted, existing_import, read_confidence_file, read_depth_file,
-                     resize_to, scale_K, write_shards, write_summary)
+from .common import (
+    DEPTH_SUFFIXES,
+    ImporterError,
+    Sample,
+    Say,
+    check_aspect,
+    counted,
+    existing_import,
+    read_confidence_file,
+    read_depth_file,
+    resize_to,
+    scale_K,
+    write_shards,
+    write_summary,
+)
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 

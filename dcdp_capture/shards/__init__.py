@@ -1,4 +1,4 @@
-"""HDF5 dataset shards (DESIGN.md, "Shards"): the schema, a writer, a reader and a torch Dataset.
+"""HDF5 dataset shards (docs/design.md, "Shards"): the schema, a writer, a reader and a torch Dataset.
 
 The torch Dataset lives in :mod:`dcdp_capture.shards.dataset` so that reading shards does not
 import torch.

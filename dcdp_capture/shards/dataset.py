@@ -1,7 +1,7 @@
 """A torch Dataset over shards: lazy per-worker file handles, random crops, DP-aware flips.
 
 A flip along the DP disparity axis mirrors the DP views' relative shift, so it also swaps
-``dp_left`` and ``dp_right``; that keeps ``dp_sign · shift`` growing with depth (DESIGN.md).
+``dp_left`` and ``dp_right``; that keeps ``dp_sign · shift`` growing with depth (docs/design.md).
 A flip across the other axis leaves the views as they are.
 
 ``drop_dp=True`` serves any shard with RGB (``rgbdpd`` or ``rgbd``) as an ``rgbd`` one: the DP views
@@ -19,7 +19,6 @@ from torch.utils.data import Dataset
 
 from .reader import ShardReader
 from .schema import ShardError
-
 
 TRAINING_ARRAYS = ("rgb", "dp_left", "dp_right", "inv_depth", "mask", "confidence")
 DP_ARRAYS = ("dp_left", "dp_right")

@@ -21,7 +21,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-
 _CHUNK = 1 << 15
 
 
@@ -128,7 +127,7 @@ class Camera:
         return self.centre, d_cam @ self.R
 
     def scaled(self, s: float) -> "Camera":
-        """The same camera on an image resized by ``s`` (DESIGN.md pixel-centre rule)."""
+        """The same camera on an image resized by ``s`` (docs/design.md pixel-centre rule)."""
         K = self.K.copy()
         K[0, 0] *= s
         K[0, 1] *= s

@@ -134,7 +134,7 @@ def defocus(radiance: np.ndarray, b_rgb: np.ndarray, *, dp_scale: float | None, 
     The DP views are composited on the DP grid from the same layers (each layer's colour and
     coverage area-resampled, INTER_AREA) with half-disc kernels of diameter dp_scale * b, the
     right view's half on the side sign(sign * b) of ``axis``, so that
-    sign * (shift of dp_right relative to dp_left) = KAPPA * b_dp (DESIGN.md, DP views).
+    sign * (shift of dp_right relative to dp_left) = KAPPA * b_dp (docs/design.md, DP views).
     ``dp_scale=None`` skips the DP views (the right phone).
     """
     h, w = b_rgb.shape

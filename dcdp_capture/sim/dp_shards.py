@@ -17,18 +17,16 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Callable
 
 import cv2
 import numpy as np
 
 from ..config import DpConfig
 from ..fsutil import provenance
+from ..progress import Say
 from ..shards import ShardWriter
 from .dp import Lens
 from .rig import SimRig, SimRigConfig
-
-Say = Callable[[str], None]
 
 
 def resample_inv_depth(depth_m: np.ndarray, size_wh: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:

@@ -193,10 +193,6 @@ def create_model(name: str = DEFAULT_VARIANT, **overrides) -> DcdpStereo:
     return DcdpStereo(get_config(name, **overrides))
 
 
-def count_parameters(model: nn.Module) -> int:
-    return sum(p.numel() for p in model.parameters())
-
-
 def config_to_dict(cfg: StereoConfig) -> dict:
     return asdict(cfg)
 

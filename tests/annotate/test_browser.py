@@ -115,14 +115,14 @@ def test_paint_save_reopen_review_and_rebuild(browser, built20, serve):
 
     summary = build_session(session, model="sgbm")
     assert summary["rejected"] == ["0004"] and summary["built"] == 19 and summary["rebuilt_now"] == 1  # 0003: new mask
-    assert (session.out_dir / "pairs" / "0004.npz").exists() and session.find_image("scenes", "left", "0004")
+    assert (session.pairs_dir / "0004.npz").exists() and session.find_image("scenes", "left", "0004")
     import h5py
 
     with h5py.File(session.root / summary["shards"][0], "r") as f:
         ids = [p.decode() if isinstance(p, bytes) else p for p in f["pair_id"][:]]
         assert "0004" not in ids and "0003" in ids
         sample_mask = f["mask"][ids.index("0003")]
-    with np.load(session.out_dir / "pairs" / "0003.npz") as data:
+    with np.load(session.pairs_dir / "0003.npz") as data:
         crop = int(data["crop_dp"])
     dp = read_image(session.dp_path("0003", "left"))
     touched = cv2.resize(expected.astype(np.float32), (dp.shape[1], dp.shape[0]), interpolation=cv2.INTER_AREA) > 0

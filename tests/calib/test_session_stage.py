@@ -6,28 +6,27 @@ import cv2
 import numpy as np
 
 
-
 def test_calibrate_writes_outputs_and_skips_when_unchanged(opencv_session, run_cli):
     s = opencv_session
     r = run_cli("calibrate", s.root, "--json")
     assert r.exit_code == 0, r.output
     summary = json.loads(r.stdout)
     assert summary["rms_calib_px"] <= 0.30 and summary["skipped"] is False
-    doc = json.loads((s.out_dir / "calibration.json").read_text())
+    doc = json.loads((s.calibration_path).read_text())
     assert doc["calib_scale"] == 1.0 and doc["provenance"]["calib_inputs_sha256"]
     assert doc["nominal_baseline_mm"] == 25.0
-    with np.load(s.out_dir / "maps_full.npz") as maps:
+    with np.load(s.maps_path) as maps:
         assert maps["left_map1"].shape == (480, 640, 2) and maps["left_map1"].dtype == np.int16
-    html = (s.out_dir / "report" / "index.html").read_text()
+    html = (s.report_dir / "index.html").read_text()
     for fig in ("coverage.png", "per_view_rms.png", "rectified_pair.png", "baseline.png"):
-        assert fig in html and (s.out_dir / "report" / fig).stat().st_size > 1000
+        assert fig in html and (s.report_dir / fig).stat().st_size > 1000
     stage = s.manifest().stage("calibrate")
     assert stage["status"] == "done" and stage["views_used"] == 13
 
-    mtime = (s.out_dir / "calibration.json").stat().st_mtime_ns
+    mtime = (s.calibration_path).stat().st_mtime_ns
     again = run_cli("calibrate", s.root, "--json")
     assert json.loads(again.stdout)["skipped"] is True
-    assert (s.out_dir / "calibration.json").stat().st_mtime_ns == mtime
+    assert (s.calibration_path).stat().st_mtime_ns == mtime
     forced = run_cli("calibrate", s.root, "--force", "--no-report", "--json")
     assert json.loads(forced.stdout)["skipped"] is False
 
@@ -39,7 +38,7 @@ def test_changed_input_recalibrates_and_reports_the_missing_side(opencv_session,
     s.image_path("calib", "right", "0003", "jpg").unlink()
     r = run_cli("calibrate", s.root, "--no-report", "--json")
     assert r.exit_code == 0 and json.loads(r.stdout)["skipped"] is False
-    doc = json.loads((s.out_dir / "calibration.json").read_text())
+    doc = json.loads((s.calibration_path).read_text())
     assert "0003" not in doc["views_used"]
     assert {"view": "0003", "stage": "files", "reason": "no image in calib/right"} in doc["views_rejected"]
 
@@ -89,13 +88,13 @@ def test_rectify_measures_and_flags(opencv_session, run_cli):
     assert set(out["assessment"]["misaligned"]) == {"0014"}
     # the shift at the end of the session moves the trend of the offsets: drift, on 0014 only
     assert out["assessment"]["drift"] and set(out["assessment"]["drift_pairs"]) == {"0014"}
-    assert (s.out_dir / "rectified" / "0001.jpg").exists()
+    assert (s.rectified_dir / "0001.jpg").exists()
     m = s.manifest()
     assert "misaligned" in m.pair("scenes", "0014")["flags"]
     assert "drift" in m.pair("scenes", "0014")["flags"]
     assert "misaligned" not in m.pair("scenes", "0001")["flags"] and "drift" not in m.pair("scenes", "0001")["flags"]
     assert m.stage("rectify")["status"] == "done" and m.stage("rectify")["misaligned"] == ["0014"]
-    html = (s.out_dir / "report" / "index.html").read_text()
+    html = (s.report_dir / "index.html").read_text()
     assert "residuals_session.png" in html and "Misaligned" in html
     again = run_cli("rectify", s.root, "--json")  # reuses the measured pairs
     assert json.loads(again.stdout)["pairs"] == out["pairs"]

@@ -58,7 +58,7 @@ def test_moved_rig_is_flagged_by_rectify(small_rig):
         assert abs(abs(row["median_dy_px"]) - 2.0) < 0.5, row
     flags = small_rig.manifest().pair("scenes", "0001")["flags"]
     assert flags["misaligned"]["systematic_dy_px"] > 1.0
-    report = (small_rig.out_dir / "report" / "index.html").read_text()
+    report = (small_rig.report_dir / "index.html").read_text()
     assert "residual_vectors.png" in report
 
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from dcdp_capture.capture.rig import capture_pairs
-from dcdp_capture.capture.simrig import SimHardware
+from dcdp_capture.capture.sim.rig import SimHardware
 from dcdp_capture.session import Session
 
 BIN = Path(__file__).resolve().parent / "bin"

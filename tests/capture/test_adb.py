@@ -7,7 +7,7 @@ import pytest
 
 from dcdp_capture.capture.adb import Adb
 from dcdp_capture.capture.errors import DiskFullError
-from dcdp_capture.capture.fakephone import FakePhone, PhoneSpec
+from dcdp_capture.capture.sim.phone import FakePhone, PhoneSpec
 from dcdp_capture.errors import DeviceError
 
 

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from dcdp_capture.capture.fakephone import FakePhone
+from dcdp_capture.capture.sim.phone import FakePhone
 from dcdp_capture.imageio import read_image
 from dcdp_capture.session import Session
 from dcdp_capture.sim import SimRig, SimRigConfig
@@ -111,7 +111,7 @@ def test_sim_capture_is_accepted_by_calibrate(run_cli, sessions_root):
     assert r.exit_code == 0, r.output
     r = run_cli("calibrate", "cal")
     assert r.exit_code == 0, r.output
-    calib = json.loads((Session.open("cal").out_dir / "calibration.json").read_text())
+    calib = json.loads(Session.open("cal").calibration_path.read_text())
     print("calibrate on the sim capture:", calib["rms_px"], calib["baseline_mm"])
     assert calib["rms_px"] < 1.0 and 20.0 < calib["baseline_mm"] < 30.0
 

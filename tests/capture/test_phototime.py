@@ -8,8 +8,8 @@ import os
 import numpy as np
 from PIL import Image
 
-from dcdp_capture.capture.fakephone import EXIF_IFD, TAG_DATETIME_ORIGINAL, TAG_OFFSET_TIME_ORIGINAL, TAG_SUBSEC_TIME_ORIGINAL
 from dcdp_capture.capture.phototime import parse_utc_offset, photo_time
+from dcdp_capture.capture.sim.phone import EXIF_IFD, TAG_DATETIME_ORIGINAL, TAG_OFFSET_TIME_ORIGINAL, TAG_SUBSEC_TIME_ORIGINAL
 
 
 def _jpeg(path, stamp: str | None, subsec: str | None = None, offset: str | None = None, orientation: int = 1):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from dcdp_capture.capture.adb import Adb
-from dcdp_capture.capture.fakephone import FakePhone, PhoneSpec
+from dcdp_capture.capture.sim.phone import FakePhone, PhoneSpec
 from dcdp_capture.capture.sync import ClockOffset, measure_offset, pair_by_time, residual_ms, to_host_ns
 
 

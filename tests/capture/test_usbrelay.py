@@ -7,9 +7,9 @@ import errno
 import pytest
 import usb.core
 
-from dcdp_capture.capture.relay_sim import SimRelayBackend, SimRelayBoard
+from dcdp_capture.capture.sim.relay import SimRelayBackend, SimRelayBoard
 from dcdp_capture.capture.trigger import UsbRelayTrigger
-from dcdp_capture.capture.usbrelay import REQ_OUT, HID_SET_REPORT, FEATURE_REPORT, UsbRelay
+from dcdp_capture.capture.usbrelay import FEATURE_REPORT, HID_SET_REPORT, REQ_OUT, UsbRelay
 from dcdp_capture.errors import DeviceError
 
 

@@ -18,7 +18,8 @@ def test_train_then_eval_two_checkpoints(run_cli, tmp_path):
     for run in ("r1", "r2"):
         result = run_cli("train", "--data", shard, "--out", tmp_path / run, "--model", "dp", "--size", "48x32", "--epochs", "1", "--batch-size", "2")
         assert result.exit_code == 0, result.output
-    result = run_cli("eval", "--checkpoint", tmp_path / "r1" / "best.pt", "--checkpoint", tmp_path / "r2" / "last.pt", "--data", shard, "--out", tmp_path / "ev")
+    result = run_cli("eval", "--checkpoint", tmp_path / "r1" / "best.pt", "--checkpoint", tmp_path / "r2" / "last.pt",
+                     "--data", shard, "--out", tmp_path / "ev")
     assert result.exit_code == 0 and result.stdout.count("| dp |") == 2
     assert (tmp_path / "ev" / "table.md").exists() and (tmp_path / "ev" / "00_best" / "metrics.json").exists()
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
+from dcdp_capture.difuse.checkpoint import load_checkpoint, save_checkpoint
 from dcdp_capture.difuse.model import create_model
-from dcdp_capture.difuse.trainer import load_checkpoint, save_checkpoint
 
 onnx = pytest.importorskip("onnx", reason="the [export] extra is not installed")
 ort = pytest.importorskip("onnxruntime", reason="the [export] extra is not installed")

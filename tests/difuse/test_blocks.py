@@ -10,7 +10,12 @@ import torch.nn.functional as F
 from torch.export import Dim, export
 
 from dcdp_capture.difuse.blocks import (
-    Conv2dSame, ConvBnAct, DepthwiseSeparable, InvertedResidual, ResidualConvModule, same_pad_amount,
+    Conv2dSame,
+    ConvBnAct,
+    DepthwiseSeparable,
+    InvertedResidual,
+    ResidualConvModule,
+    same_pad_amount,
 )
 
 

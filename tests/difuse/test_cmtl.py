@@ -8,9 +8,8 @@ import math
 import pytest
 import torch
 
-from dcdp_capture.difuse.cmtl import fresh_init, init_from_stages
+from dcdp_capture.difuse.checkpoint import fresh_init, init_from_stages, load_checkpoint, save_checkpoint
 from dcdp_capture.difuse.model import create_model
-from dcdp_capture.difuse.trainer import load_checkpoint, save_checkpoint
 from dcdp_capture.errors import DcdpError
 
 from .test_trainer import write_shard

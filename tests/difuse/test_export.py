@@ -7,9 +7,9 @@ import sys
 import pytest
 import torch
 
+from dcdp_capture.difuse.checkpoint import save_checkpoint
 from dcdp_capture.difuse.export import TOLERANCE, check_sizes, export_onnx, require_export_packages
 from dcdp_capture.difuse.model import create_model
-from dcdp_capture.difuse.trainer import save_checkpoint
 from dcdp_capture.errors import DcdpError
 
 

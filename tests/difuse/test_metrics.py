@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from dcdp_capture.difuse.metrics import (
-    MetricsError, aiwe1, aiwe2, dp_metrics, mean_metrics, one_minus_srcc, weighted_affine_fit,
+    MetricsError,
+    aiwe1,
+    aiwe2,
+    dp_metrics,
+    mean_metrics,
+    one_minus_srcc,
+    weighted_affine_fit,
 )
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from dcdp_capture.difuse.blocks import count_parameters
+from dcdp_capture.devices import count_parameters
 from dcdp_capture.difuse.configs import DiFuseConfig, default_config
 from dcdp_capture.difuse.losses import DeepSupervisionLoss
 from dcdp_capture.difuse.model import DiFuseNet, DPOnlyNet, RGBOnlyNet, create_model, describe_model

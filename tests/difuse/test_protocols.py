@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 import torch
 
+from dcdp_capture.difuse.checkpoint import save_checkpoint
 from dcdp_capture.difuse.evaluation import evaluate
 from dcdp_capture.difuse.metrics import MetricsError, dp_metrics, mean_metrics
 from dcdp_capture.difuse.model import create_model
 from dcdp_capture.difuse.protocols import google_units, scored_arrays
-from dcdp_capture.difuse.trainer import save_checkpoint
 from dcdp_capture.imageio import read_image
 from dcdp_capture.importers import GoogleDpOptions, import_google_dp
 

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 import torch
 
+from dcdp_capture.difuse.checkpoint import load_checkpoint
 from dcdp_capture.difuse.evaluation import evaluate, predict_files
-from dcdp_capture.difuse.trainer import TrainConfig, load_checkpoint, split_indices, train
+from dcdp_capture.difuse.trainer import TrainConfig, split_indices, train
 from dcdp_capture.errors import DcdpError
 from dcdp_capture.imageio import write_image
 from dcdp_capture.shards import ShardError, ShardWriter

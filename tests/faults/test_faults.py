@@ -70,7 +70,7 @@ def test_damaged_pair_files_are_rebuilt(built_session, run_cli, tmp_path):
     shard = built_session.root / SHARD
     clean = tmp_path / "clean.h5"
     clean.write_bytes(shard.read_bytes())
-    pairs = built_session.out_dir / "pairs"
+    pairs = built_session.pairs_dir
     (pairs / "0001.npz").write_bytes(b"")  # emptied
     data = (pairs / "0002.npz").read_bytes()
     (pairs / "0002.npz").write_bytes(data[: len(data) // 3])  # truncated
@@ -108,11 +108,11 @@ def test_a_stage_left_running_by_a_killed_run_is_repaired(built_session, run_cli
 
 
 def test_temporaries_of_a_killed_run_are_removed_and_never_taken_for_outputs(built_session, run_cli):
-    (built_session.out_dir / "pairs" / ".0001.k3j4h5.tmp.npz").write_bytes(b"half")
-    (built_session.out_dir / "shards" / ".sim-000.x9y8z7.tmp.h5").write_bytes(b"half")
+    (built_session.pairs_dir / ".0001.k3j4h5.tmp.npz").write_bytes(b"half")
+    (built_session.shards_dir / ".sim-000.x9y8z7.tmp.h5").write_bytes(b"half")
     from dcdp_capture.fsutil import outputs
 
-    assert [p.name for p in outputs(built_session.out_dir / "shards", "*.h5")] == ["sim-000.h5"]
+    assert [p.name for p in outputs(built_session.shards_dir, "*.h5")] == ["sim-000.h5"]
     res = run_cli("build-gt", built_session.root)
     assert res.exit_code == 0 and _temporaries(built_session.root) == []
 

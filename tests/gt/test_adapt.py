@@ -37,7 +37,7 @@ def test_build_gt_adapts_once_and_records_the_weights(truth_session, run_cli):
     said = []
     first = build_session(session, progress=said.append)
     adapted = session.root / first["stereo_adapted"]
-    assert adapted.is_file() and adapted.parent.parent == session.out_dir / "adapt"
+    assert adapted.is_file() and adapted.parent.parent == session.adapt_dir
     assert any("adapt: step 2/2" in line for line in said) and any("adapted (" in line for line in said)
     info = json.loads((adapted.parent / "adapt.json").read_text())
     assert info["pairs"] == ["0001"] and info["adapt"]["steps"] == 2 and 0 < info["proxy_share"][0] <= 1

@@ -13,7 +13,6 @@ from dcdp_capture.gt.backproject import (
     sign_method_error,
 )
 
-
 # the independent route below converges fully (plain undistortPoints stops after 5 iterations)
 EXACT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
 

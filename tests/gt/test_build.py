@@ -86,7 +86,7 @@ def test_cli_errors(run_cli, truth_session, tmp_path, monkeypatch):
     monkeypatch.setattr(backends, "shipped_weights", lambda: None)  # an installation without the weights file
     result = run_cli("build-gt", str(truth_session.root), "--model", "shipped")
     assert result.exit_code == 2 and "no trained stereo weights" in result.stderr
-    (truth_session.out_dir / "calibration.json").unlink()
+    (truth_session.calibration_path).unlink()
     result = run_cli("build-gt", str(truth_session.root), "--model", "sgbm")
     assert result.exit_code == 2 and "run `dcdp calibrate" in result.stderr
 

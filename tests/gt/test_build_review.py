@@ -33,7 +33,7 @@ def test_rejected_pair_is_left_out_and_comes_back(built_session):
     summary = build_session(built_session, model="sgbm")
     assert summary["rejected"] == ["0002"] and summary["built"] == 1 and summary["rebuilt_now"] == 0
     assert _shard_ids(built_session, summary) == ["0001"]
-    assert (built_session.out_dir / "pairs" / "0002.npz").exists()  # not deleted
+    assert (built_session.pairs_dir / "0002.npz").exists()  # not deleted
     assert built_session.find_image("scenes", "left", "0002") is not None
     _review(built_session, "0002", None)  # un-rejected: back in, without rebuilding it
     summary = build_session(built_session, model="sgbm")

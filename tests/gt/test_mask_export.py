@@ -31,7 +31,7 @@ def test_export_writes_full_resolution_overlays_and_a_contact_sheet(built_sessio
     ov = read_rgb8(out / "0001_overlay.png").astype(int)
     assert ov.shape == left.shape  # full, uncropped left resolution
     assert (ov[:40] <= 0.35 * left[:40] + 1).all()  # the crop border: darkened
-    with np.load(built_session.out_dir / "pairs" / "0001.npz") as data:
+    with np.load(built_session.pairs_dir / "0001.npz") as data:
         mask = data["sample_mask"] > 0
     rows, cols = full_res_lookup(mask.shape, 20, (W, H))
     inside = np.zeros((H, W), bool)
@@ -56,7 +56,7 @@ def test_masks_drawn_in_the_export_folder_import_and_overlays_are_ignored(run_cl
     result = run_cli("masks", "export", str(built_session.root), "--json")
     assert result.exit_code == 0, result.output
     out = built_session.root / json.loads(result.stdout)["out"]
-    assert out == built_session.out_dir / "masks_export"
+    assert out == built_session.masks_export_dir
     ov = read_rgb8(out / "0001_overlay.png")
     drawn = np.zeros((H, W, 4), np.uint8)  # strokes on a transparent layer above the overlay
     drawn[100:150, 200:260] = (255, 0, 0, 255)

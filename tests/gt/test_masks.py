@@ -96,7 +96,7 @@ def test_build_gt_honours_an_imported_mask(built_session, tmp_path, run_cli):
     assert result.exit_code == 0 and "1 masks imported" in result.stdout
     summary = build_session(built_session, model="sgbm")
     assert summary["rebuilt_now"] == 1  # only the masked pair
-    with np.load(built_session.out_dir / "pairs" / "0001.npz") as data:
+    with np.load(built_session.pairs_dir / "0001.npz") as data:
         mask, crop = data["sample_mask"], int(data["crop_dp"])
     # full-res column W/2 lands on output column (W/2 + 0.5)·s − 0.5 − crop (s = 0.5)
     edge = int((W // 2 + 0.5) * 0.5 - 0.5 - crop)

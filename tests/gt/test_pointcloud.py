@@ -60,10 +60,10 @@ def test_cli_writes_a_binary_ply_of_every_valid_pixel(run_cli, built_session, tm
     header = out.read_bytes().split(b"end_header\n")[0].decode()
     assert "format binary_little_endian 1.0" in header and "property uchar red" in header and "provenance" in header
     pts = read_ply(out)
-    with ShardReader(next((built_session.out_dir / "shards").glob("*.h5"))) as r:
+    with ShardReader(next((built_session.shards_dir).glob("*.h5"))) as r:
         sample = r.read(0)
         K = r.attrs["K"]
-    with np.load(built_session.out_dir / "pairs" / "0001.npz") as data:
+    with np.load(built_session.pairs_dir / "0001.npz") as data:
         assert np.allclose(data["K_out"], K)  # the shards' K is the pairs' K_out
     valid = sample["mask"] > 0
     assert len(pts) == int(valid.sum()) > 1000
@@ -81,7 +81,7 @@ def test_cli_errors(run_cli, built_session, tmp_path):
     assert result.exit_code == 2 and "pair 0042" in result.stderr and "not built" in result.stderr
     result = run_cli("pointcloud", str(built_session.root), "first", "--out", str(tmp_path / "x.ply"))
     assert result.exit_code == 2 and "not a pair id" in result.stderr
-    (built_session.out_dir / "pairs" / "0002.npz").write_bytes(b"garbage")
+    (built_session.pairs_dir / "0002.npz").write_bytes(b"garbage")
     result = run_cli("pointcloud", str(built_session.root), "0002", "--out", str(tmp_path / "x.ply"))
     assert result.exit_code == 2 and "damaged" in result.stderr
     assert not (tmp_path / "x.ply").exists()

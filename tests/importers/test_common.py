@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from dcdp_capture.importers.common import (ImporterError, read_confidence_file, read_depth_file, scale_K, write_shards)
 from dcdp_capture.imageio import write_image, write_pfm
+from dcdp_capture.importers.common import ImporterError, read_confidence_file, read_depth_file, scale_K, write_shards
 from dcdp_capture.shards import ShardReader
 
 

@@ -13,6 +13,7 @@ from dcdp_capture.imageio import read_image
 from dcdp_capture.importers import GoogleDpOptions, import_google_dp
 from dcdp_capture.importers.common import ImporterError
 from dcdp_capture.shards import ShardReader, verify_shard
+
 from .googledp import write_google_dp
 
 OFFICIAL = (512, 384)  # rows, columns of dual_pixels/eval/script.py

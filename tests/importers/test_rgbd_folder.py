@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
+from dcdp_capture.imageio import write_image, write_pfm
 from dcdp_capture.importers import RgbdFolderOptions, import_rgbd_folder
 from dcdp_capture.importers.common import ImporterError
-from dcdp_capture.imageio import write_image, write_pfm
 from dcdp_capture.shards import ShardReader, verify_shard
 
 

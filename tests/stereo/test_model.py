@@ -5,10 +5,11 @@ from __future__ import annotations
 import pytest
 import torch
 
+from dcdp_capture.devices import count_parameters
 from dcdp_capture.errors import DcdpError
 from dcdp_capture.stereo.blocks import convex_upsample
 from dcdp_capture.stereo.corr import CostVolume1D, local_corr_2d
-from dcdp_capture.stereo.model import VARIANTS, count_parameters, create_model, get_config
+from dcdp_capture.stereo.model import VARIANTS, create_model, get_config
 
 torch.set_num_threads(1)
 

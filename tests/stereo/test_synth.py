@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dcdp_capture.sim.camera import Camera
 from dcdp_capture.errors import DcdpError
-from dcdp_capture.stereo.synth import FAMILIES, NEAR_DISP_FRAC, TRAIN_FAMILIES, SynthSource, render_pair, scene_description
+from dcdp_capture.sim.camera import Camera
 from dcdp_capture.sim.render import Scene, render
+from dcdp_capture.stereo.synth import FAMILIES, NEAR_DISP_FRAC, TRAIN_FAMILIES, SynthSource, render_pair, scene_description
 
 
 @pytest.mark.parametrize("family", FAMILIES)

@@ -11,7 +11,7 @@ It answers the subset of adb that dcdp uses, with adb's output formats and exit 
 - ``adb -s SERIAL pull [-a] REMOTE... LOCAL``
 
 Each phone is a folder ``$DCDP_FAKE_PHONES/SERIAL/`` with ``phone.json`` (clock skew,
-connected, faults; see :mod:`dcdp_capture.capture.fakephone`; ``adb.txt`` repeats its scalars
+connected, faults; see :mod:`dcdp_capture.capture.sim.phone`; ``adb.txt`` repeats its scalars
 in a form read without the json module) and ``storage/`` (the phone's
 file system, ``/sdcard/...``). ``$DCDP_FAKE_PHONES/``
 ``host_disk_free`` may hold a byte count: pulls then fail with ENOSPC once that many bytes
@@ -27,81 +27,10 @@ import os
 import sys
 import time
 
-ENV = "DCDP_FAKE_PHONES"
-
-
-# --------------------------------------------------------------------------- phone state (shared with fakephone.py)
-
-
-def state_path(root, serial: str) -> str:
-    return os.path.join(os.fspath(root), serial, "phone.json")
-
-
-def load_state(root, serial: str) -> dict | None:
-    import json  # json pulls in re (~20 ms of start-up): only the phone model reads phone.json
-
-    try:
-        with open(state_path(root, serial)) as fh:
-            return json.load(fh)
-    except (FileNotFoundError, json.JSONDecodeError):
-        return None
-
-
-def save_state(root, serial: str, state: dict) -> None:
-    """phone.json (the whole state) and adb.txt (its scalars as KEY=VALUE, what fake adb reads)."""
-    import json
-
-    folder = os.path.dirname(state_path(root, serial))
-    flat = "".join(f"{k}={v}\n" for k, v in state.items() if isinstance(v, (str, int, float, bool)) or v is None)
-    for name, text in (("adb.txt", flat), ("phone.json", json.dumps(state, indent=1))):
-        tmp = os.path.join(folder, f".{name}.{os.getpid()}.tmp")
-        with open(tmp, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, os.path.join(folder, name))
-
-
-def load_flat(root, serial: str) -> dict | None:
-    """The state's scalars from adb.txt, typed back (int, float, bool, None, str)."""
-    try:
-        with open(os.path.join(os.fspath(root), serial, "adb.txt")) as fh:
-            lines = fh.read().splitlines()
-    except FileNotFoundError:
-        return None
-    out: dict = {}
-    for line in lines:
-        key, _, text = line.partition("=")
-        out[key] = _scalar(text)
-    return out
-
-
-def _scalar(text: str):
-    if text in ("True", "False"):
-        return text == "True"
-    if text == "None":
-        return None
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
-
-
-def phone_time_ns(state: dict, host_ns: int) -> int:
-    """The phone's clock: host time + skew, drifting by ``drift_ppm`` since ``ref_ns``."""
-    drift = state.get("drift_ppm", 0.0) * 1e-6 * (host_ns - state.get("ref_ns", host_ns))
-    return int(host_ns + state.get("skew_ns", 0) + drift)
-
-
-def local_path(root, serial: str, remote: str) -> str:
-    return os.path.join(os.fspath(root), serial, "storage", remote.lstrip("/"))
-
-
-def serials(root) -> list[str]:
-    root = os.fspath(root)
-    if not os.path.isdir(root):
-        return []
-    return sorted(n for n in os.listdir(root) if os.path.isfile(os.path.join(root, n, "adb.txt")))
+if __package__:
+    from .phone_state import ENV, load_flat, local_path, phone_time_ns, serials
+else:  # run as a script (`python -S adb.py`, the fake adb on PATH): its own folder is sys.path[0]
+    from phone_state import ENV, load_flat, local_path, phone_time_ns, serials
 
 
 # --------------------------------------------------------------------------- a little of sh
@@ -183,7 +112,7 @@ def _shell(root, serial: str, state: dict, command: str) -> int:
         import site
 
         site.main()  # started with -S: the phone model needs the installed packages
-        from dcdp_capture.capture.fakephone import FakePhone
+        from dcdp_capture.capture.sim.phone import FakePhone
 
         FakePhone(root, serial).shoot()
         return 0

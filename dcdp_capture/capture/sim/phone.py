@@ -1,6 +1,6 @@
 """A simulated phone: storage folder, skewed clock, shutter latency, and the faults of a rig.
 
-A phone is a folder ``ROOT/SERIAL/`` that the fake ``adb`` (:mod:`.fake_adb`) serves:
+A phone is a folder ``ROOT/SERIAL/`` that the fake ``adb`` (:mod:`.adb`) serves:
 ``phone.json`` (its state), ``viewfinder/`` (what its camera sees now: ``rgb.png`` and, on
 the DP phone, ``dp_left.png`` / ``dp_right.png``) and ``storage/`` (its file system). When
 its shutter fires (a closed relay, or ``input keyevent KEYCODE_CAMERA``) it writes the
@@ -22,13 +22,12 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 from PIL import Image
 
-import cv2
-
-from ..imageio import read_image
-from .fake_adb import ENV, load_state, local_path, phone_time_ns, save_state
+from ...imageio import read_image
+from .phone_state import ENV, load_state, local_path, phone_time_ns, save_state
 
 EXIF_IFD = 0x8769
 TAG_ORIENTATION = 0x0112

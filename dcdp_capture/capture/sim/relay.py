@@ -9,7 +9,7 @@ and the failure modes seen on a rig: board absent, no permission, unplugged mid-
 (every handle then fails with ENODEV, as libusb reports it).
 
 What is wired to a relay is a list of callables ``fn(relay, t_ns)``, called when it closes (the wired
-remote fires the phone's shutter on press); :mod:`.fakephone` phones are wired this way.
+remote fires the phone's shutter on press); :mod:`.phone` phones are wired this way.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from typing import Callable
 import usb.backend
 import usb.core
 
-from .usbrelay import (
+from ..usbrelay import (
     CMD_ALL_OFF,
     CMD_ALL_ON,
     CMD_OFF,

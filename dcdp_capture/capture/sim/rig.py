@@ -1,7 +1,7 @@
 """The simulated rig hardware, and the ``sim`` trigger that drives it.
 
-:class:`SimHardware` is two :class:`~.fakephone.FakePhone` (skewed clocks, shutter latency),
-a :class:`~.relay_sim.SimRelayBoard` whose relay is wired to both shutters, and the fake adb
+:class:`SimHardware` is two :class:`~.phone.FakePhone` (skewed clocks, shutter latency),
+a :class:`~.relay.SimRelayBoard` whose relay is wired to both shutters, and the fake adb
 that serves the phones' storage. :class:`SimTrigger` is the real :class:`UsbRelayTrigger`
 over that board's pyusb backend; before each shot it puts the simulator's rendering of the
 pair in front of the phones, after each committed pair it writes the simulator's truth. So
@@ -18,13 +18,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..errors import SessionError
-from .adb import Adb
-from .fake_adb import command as fake_adb_command
-from .fake_adb import serials as fake_serials
-from .fakephone import FakePhone, PhoneSpec, fake_env
-from .relay_sim import SimRelayBackend, SimRelayBoard
-from .trigger import UsbRelayTrigger
+from ...errors import SessionError
+from ..adb import Adb
+from ..trigger import UsbRelayTrigger
+from .adb import command as fake_adb_command
+from .phone import FakePhone, PhoneSpec, fake_env
+from .phone_state import serials as fake_serials
+from .relay import SimRelayBackend, SimRelayBoard
 
 SIM_DIR = ".sim_phones"  # inside the session: the simulated phones' own storage
 SIM_SERIALS = {"left": "sim-left", "right": "sim-right"}
@@ -106,7 +106,7 @@ class SimRigScenes:
     ``dcdp simulate``)."""
 
     def __init__(self, session: Any, size: tuple[int, int] = (640, 480), seed: int = 0):
-        from ..sim import SimRig, SimRigConfig  # the renderer: only sim captures pay for it
+        from ...sim import SimRig, SimRigConfig  # the renderer: only sim captures pay for it
 
         self.rig = SimRig.for_session(session, SimRigConfig(size=size, seed=seed))
         self._scenes: dict[str, Any] = {}
