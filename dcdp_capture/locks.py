@@ -48,9 +48,10 @@ def _read_holder(fd: int) -> dict:
 
 
 @contextlib.contextmanager
-def session_writer(root: str | os.PathLike, stage: str, *, wait_s: float = 0.0) -> Iterator[None]:
-    """Hold the session's writer lock for ``stage`` (see the module docstring)."""
-    root = Path(root).resolve()
+def session_writer(session, stage: str, *, wait_s: float = 0.0) -> Iterator[None]:
+    """Hold ``session``'s writer lock for ``stage`` (see the module docstring). ``session`` is a
+    :class:`~dcdp_capture.session.Session` (taken, not imported: the Session's own writers use this)."""
+    root = Path(session.root).resolve()
     key = (root, threading.get_ident())  # re-entrant per thread; two threads take turns (annotate's server)
     if key in _HELD:
         _HELD[key] += 1
@@ -85,8 +86,8 @@ def session_writer(root: str | os.PathLike, stage: str, *, wait_s: float = 0.0) 
         os.write(fd, json.dumps(holder).encode())
         _HELD[key] = 1
         try:
-            _repair_stages(root)
-            remove_stale_temporaries(_stage_folders(root))  # a killed writer's half-written files
+            _repair_stages(session)
+            remove_stale_temporaries(_stage_folders(session))  # a killed writer's half-written files
             yield
         finally:
             del _HELD[key]
@@ -95,20 +96,18 @@ def session_writer(root: str | os.PathLike, stage: str, *, wait_s: float = 0.0) 
         os.close(fd)
 
 
-def _stage_folders(root: Path) -> list[tuple[Path, bool]]:
+def _stage_folders(session) -> list[tuple[Path, bool]]:
     """Where the lock-holding stages write ((folder, recursive)): not out/train or out/eval, whose
     training runs write without this lock and may be running now."""
-    out = root / "out"
-    deep = [root / d for d in ("calib", "scenes", "masks", "dropped", "truth")]
-    deep += [out / d for d in ("pairs", "shards", "rectified", "report", "adapt", "masks_export")]
+    root, out = session.root, session.out_dir
+    deep = [root / d for d in ("calib", "scenes")] + [session.masks_dir, session.dropped_dir, session.truth_dir]
+    deep += [session.pairs_dir, session.shards_dir, session.rectified_dir, session.report_dir, session.adapt_dir,
+             session.masks_export_dir]
     return [(root, False), (out, False)] + [(d, True) for d in deep]
 
 
-def _repair_stages(root: Path) -> None:
+def _repair_stages(session) -> None:
     """Stages left ``running`` by a process that no longer holds the lock: ``interrupted``."""
-    from .session import Session
-
-    session = Session(root)
     if not session.manifest_path.exists():
         return
     stale = [name for name, entry in session.manifest().data.get("stages", {}).items() if entry.get("status") == "running"]
@@ -125,7 +124,7 @@ def writes_session(stage: str, *, wait_s: float = 0.0):
     def decorate(fn):
         @functools.wraps(fn)
         def wrapper(session, *args, **kwargs):
-            with session_writer(session.root, stage, wait_s=wait_s):
+            with session_writer(session, stage, wait_s=wait_s):
                 return fn(session, *args, **kwargs)
 
         return wrapper

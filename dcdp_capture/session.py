@@ -139,6 +139,13 @@ class Session:
     def config(self) -> SessionConfig:
         return load_config(self.config_path)
 
+    def with_config(self, config: SessionConfig) -> "Session":
+        """The same folder seen with other settings, in memory only (session.toml is not touched):
+        what probes and benchmarks use to try a setting on a session."""
+        other = Session(self.root)
+        other.config = config  # fills the cached property
+        return other
+
     @property
     def manifest_path(self) -> Path:
         return self.root / "manifest.json"

@@ -130,3 +130,22 @@ def test_the_checkouts_configs_are_the_packaged_defaults():
     repo = Path(__file__).resolve().parents[1]
     for name in CONFIG_FILES:
         assert (repo / "calib_sessions" / name).read_text() == (DEFAULT_CONFIGS / name).read_text()
+
+
+def test_with_config_changes_settings_in_memory_only(sessions_root):
+    import dataclasses
+
+    s = Session.create(sessions_root / "wc")
+    before = s.config_path.read_bytes()
+    other = s.with_config(dataclasses.replace(s.config, gt=dataclasses.replace(s.config.gt, crop_px=8)))
+    assert other.config.gt.crop_px == 8 and other.root == s.root
+    assert Session(s.root).config.gt.crop_px == s.config.gt.crop_px != 8
+    assert s.config_path.read_bytes() == before  # session.toml untouched
+
+
+def test_the_session_names_the_files_under_out(sessions_root):
+    s = Session.create(sessions_root / "names")
+    out = s.root / "out"
+    assert (s.calibration_path, s.maps_path, s.corners_path) == (out / "calibration.json", out / "maps_full.npz", out / "corners.npz")
+    assert [p.name for p in (s.rectified_dir, s.pairs_dir, s.shards_dir, s.report_dir, s.adapt_dir, s.masks_export_dir)] == [
+        "rectified", "pairs", "shards", "report", "adapt", "masks_export"] and all(p.parent == out for p in (s.pairs_dir, s.adapt_dir))

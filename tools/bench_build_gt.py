@@ -231,7 +231,7 @@ def bench_phone_backprojection(cache: Path, pairs: int, seed: int, k1: float) ->
     from dcdp_capture.gt.backproject import sign_method_error
 
     g = load_geometry(s)
-    out["sign_vs_exact_px"] = sign_method_error(g.image_size, g.matrix("K_left"), g.matrix("D_left"), g.matrix("R1"), g.matrix("P1"))
+    out["sign_vs_exact_px"] = sign_method_error(g.image_size, g.calibration.K_left, g.calibration.D_left, g.calibration.R1, g.calibration.P1)
     return out
 
 

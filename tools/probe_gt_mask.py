@@ -88,14 +88,7 @@ def with_gt(session: Session, overrides: dict[str, str]) -> Session:
         return type(getattr(gt, k))(v)
 
     typed = {k: cast(k, v) for k, v in overrides.items()}
-    config = dataclasses.replace(session.config, gt=dataclasses.replace(gt, **typed))
-
-    class Overridden(type(session)):
-        @property
-        def config(self):
-            return config
-
-    return Overridden(session.root)
+    return session.with_config(dataclasses.replace(session.config, gt=dataclasses.replace(gt, **typed)))
 
 
 def probe(session: Session, model: str, cache: Path, pairs: int | None, adapt: bool = False) -> dict:

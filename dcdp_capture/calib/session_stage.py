@@ -23,6 +23,7 @@ from ..locks import writes_session
 from ..progress import Say
 from ..session import Session
 from . import report as rep
+from .calibration import StereoCalibration, read_calibration
 from .pipeline import calibrate_images, calibration_dict
 from .rectify import load_maps, remap, save_maps
 from .residual import assess, pair_residual
@@ -110,16 +111,16 @@ def calibrate_session(session: Session, *, force: bool = False, report: bool = T
     return {**doc, "skipped": False}
 
 
-def load_calibration(session: Session) -> dict[str, Any]:
+def load_calibration(session: Session) -> StereoCalibration:
+    """The session's calibration.json, typed and checked (calib/calibration.py)."""
     path = session.calibration_path
-    doc = _read_json(path)
-    if doc is None:
-        raise SessionError(f"{path} is missing or unreadable; run `dcdp calibrate {session.root}` first.")
-    return doc
+    if not path.is_file():
+        raise SessionError(f"{path} is missing; run `dcdp calibrate {session.root}` first.")
+    return read_calibration(path)
 
 
-def _rectified_calib_pair(session: Session, doc: dict[str, Any], maps: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
-    for vid in doc["views_used"]:
+def _rectified_calib_pair(session: Session, views_used, maps: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+    for vid in views_used:
         lp, rp = session.find_image("calib", "left", vid), session.find_image("calib", "right", vid)
         if lp and rp:
             left = remap(read_image(lp, gray=True), maps["left_map1"], maps["left_map2"])
@@ -138,7 +139,7 @@ def write_report(session: Session, doc: dict[str, Any], say: Say = _quiet, stage
     figures.append(("Corner coverage per camera", "coverage.png"))
     rep.fig_per_view(rdir / "per_view_rms.png", doc["per_view_rms_calib_px"], doc["views_rejected"])
     figures.append(("Per-view RMS", "per_view_rms.png"))
-    pair = _rectified_calib_pair(session, doc, load_maps(session.maps_path))
+    pair = _rectified_calib_pair(session, doc["views_used"], load_maps(session.maps_path))
     if pair is not None:
         small = [cv2.resize(p, None, fx=min(1.0, 800 / p.shape[1]), fy=min(1.0, 800 / p.shape[1]), interpolation=cv2.INTER_AREA) for p in pair]
         rep.fig_rectified(rdir / "rectified_pair.png", *small)
@@ -179,7 +180,7 @@ def _preview(left: np.ndarray, right: np.ndarray, width: int = 1600) -> np.ndarr
 def rectify_session(session: Session, *, force: bool = False, full: bool = False, progress: Say | None = None) -> dict[str, Any]:
     """Rectify every scene pair, measure its residual misalignment, flag pairs and drift."""
     say = progress or _quiet
-    doc = load_calibration(session)
+    cal = load_calibration(session)
     cal_sha = sha256_file(session.calibration_path)
     maps = load_maps(session.maps_path)
     rdir = session.rectified_dir
@@ -192,14 +193,14 @@ def rectify_session(session: Session, *, force: bool = False, full: bool = False
     with session.update_manifest() as m:
         m.set_stage("rectify", "running")
     try:
-        return _rectify_pairs(session, doc, cal_sha, maps, ids, cached, full, say)
+        return _rectify_pairs(session, cal, cal_sha, maps, ids, cached, full, say)
     except Exception as exc:
         with session.update_manifest() as m:
             m.set_stage("rectify", "failed", error=str(exc))
         raise
 
 
-def _rectify_pairs(session: Session, doc: dict[str, Any], cal_sha: str, maps: dict[str, np.ndarray], ids: list[str],
+def _rectify_pairs(session: Session, cal: StereoCalibration, cal_sha: str, maps: dict[str, np.ndarray], ids: list[str],
                    cached: dict[str, Any], full: bool, say: Say) -> dict[str, Any]:
     cfg = session.config.calibration
     rdir = session.rectified_dir
@@ -212,9 +213,9 @@ def _rectify_pairs(session: Session, doc: dict[str, Any], cal_sha: str, maps: di
             continue
         left = read_image(session.find_image("scenes", "left", pid))
         right = read_image(session.find_image("scenes", "right", pid))
-        if left.shape[1::-1] != tuple(doc["image_size"]) or right.shape[1::-1] != tuple(doc["image_size"]):
+        if left.shape[1::-1] != cal.image_size or right.shape[1::-1] != cal.image_size:
             raise CalibrationError(f"scene pair {pid} is {left.shape[1]}x{left.shape[0]} / {right.shape[1]}x{right.shape[0]}, "
-                                   f"but the calibration is for {doc['image_size'][0]}x{doc['image_size'][1]}.")
+                                   f"but the calibration is for {cal.image_size[0]}x{cal.image_size[1]}.")
         lr = remap(left, maps["left_map1"], maps["left_map2"])
         rr = remap(right, maps["right_map1"], maps["right_map2"])
         r = pair_residual(pid, lr, rr, scale=cfg.residual_scale)
@@ -252,7 +253,7 @@ def _rectify_pairs(session: Session, doc: dict[str, Any], cal_sha: str, maps: di
                 m.flag_pair("scenes", pid, "drift", {"dy_change_px": assessment["drift_pairs"][pid]})
         m.set_stage("rectify", "done", pairs=len(ids), misaligned=sorted(assessment["misaligned"]),
                     drift=assessment["drift"], drift_px=assessment["drift_px"])
-    write_report(session, doc, say, stage="rectify")
+    write_report(session, dict(cal.document), say, stage="rectify")  # the report draws the quality figures
     return out
 
 

@@ -221,7 +221,7 @@ class Capture:
         """Capture until the session holds ``target`` pairs of this kind (holding the session's writer lock)."""
         from ..locks import session_writer
 
-        with session_writer(self.session.root, "capture"):
+        with session_writer(self.session, "capture"):
             return self._run(target)
 
     def _run(self, target: int) -> CaptureResult:

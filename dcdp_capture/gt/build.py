@@ -205,9 +205,7 @@ def build_session(
         **stereo,
         "flip_check": flip,
         "gt_not_default": {k: {"value": v, "default": d} for k, (v, d) in changed.items()},
-        "sign_vs_exact_px": sign_method_error(
-            tuple(calib["image_size"]), *[np.asarray(calib[k]) for k in ("K_left", "D_left", "R1", "P1")]
-        ),
+        "sign_vs_exact_px": sign_method_error(calib.image_size, calib.K_left, calib.D_left, calib.R1, calib.P1),
     }
     from .report import write_build_report
 
@@ -239,7 +237,6 @@ def _shard_attrs(session: Session, first: Path, method: str, stereo: dict[str, s
     calib = load_calibration(session)
     with np.load(first) as data:
         K_out = data["K_out"]
-    P1 = np.asarray(calib["P1"])
     return {
         "source": "dcdp build-gt",
         "session": session.name,
@@ -250,8 +247,8 @@ def _shard_attrs(session: Session, first: Path, method: str, stereo: dict[str, s
         "dp_white_level": cfg.dp.white_level,
         "provenance": provenance({"calibration": session.calibration_path}),
         "calibration_sha256": sha256_file(session.calibration_path),
-        "baseline_mm": float(calib["baseline_mm"]),
-        "f_rect_px": float(P1[0, 0]),
+        "baseline_mm": calib.baseline_mm,
+        "f_rect_px": calib.f_rect_px,
         "crop_px": cfg.gt.crop_px,
         "backproject": method,
         **stereo,  # stereo_model (as asked), stereo_identity (the weights' hash), stereo_adapted (their file)

@@ -15,11 +15,11 @@ a :class:`~dcdp_capture.config.GtConfig`, usable on any pair without a session.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 import cv2
 import numpy as np
 
+from ..calib.calibration import StereoCalibration
 from ..calib.rectify import load_maps, remap
 from ..calib.session_stage import load_calibration
 from ..config import GtConfig
@@ -36,25 +36,21 @@ from .resample import EDGE_STD_DISP_PX, MIN_COVERAGE, dp_grid, resample_image, r
 class Geometry:
     """The session's calibration as arrays, plus the back-projection maps (computed once)."""
 
-    calibration: dict[str, Any]
+    calibration: StereoCalibration
     maps: dict[str, np.ndarray]
     _backproject: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
-    def matrix(self, key: str) -> np.ndarray:
-        return np.asarray(self.calibration[key], np.float64)
-
     @property
     def image_size(self) -> tuple[int, int]:
-        w, h = self.calibration["image_size"]
-        return int(w), int(h)
+        return self.calibration.image_size
 
     @property
     def baseline_mm(self) -> float:
-        return float(self.calibration["baseline_mm"])
+        return self.calibration.baseline_mm
 
     @property
     def f_rect_px(self) -> float:
-        return float(self.matrix("P1")[0, 0])
+        return self.calibration.f_rect_px
 
     def max_disparity_px(self, min_depth_m: float) -> float:
         """Full-resolution disparity of the nearest expected depth (sets the search range)."""
@@ -67,9 +63,8 @@ class Geometry:
 
     def backproject_maps(self, method: str) -> tuple[np.ndarray, np.ndarray]:
         if method not in self._backproject:
-            self._backproject[method] = original_to_rectified(
-                self.image_size, self.matrix("K_left"), self.matrix("D_left"), self.matrix("R1"), self.matrix("P1"), method
-            )
+            c = self.calibration
+            self._backproject[method] = original_to_rectified(self.image_size, c.K_left, c.D_left, c.R1, c.P1, method)
         return self._backproject[method]
 
 
@@ -146,7 +141,7 @@ def ground_truth(
     # back to the original left plane
     map_x, map_y = geometry.backproject_maps(gt.backproject)
     disp_o, valid = sample_disparity(stereo.disparity, stereo.trusted, map_x, map_y)
-    depth_o = depth_along_original_axis(map_x, map_y, disp_o, valid, geometry.matrix("R1"), geometry.matrix("P1"), geometry.baseline_mm)
+    depth_o = depth_along_original_axis(map_x, map_y, disp_o, valid, geometry.calibration.R1, geometry.calibration.P1, geometry.baseline_mm)
     valid &= depth_o > 0
     conf_o = cv2.remap(stereo.confidence, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
     if inputs.user_mask is not None:
@@ -174,7 +169,7 @@ def ground_truth(
         "mask": mask.astype(np.uint8),
         "confidence": np.clip(confidence, 0, 1).astype(np.float16),
     }
-    return GtSample(sample=sample, K_out=grid.intrinsics(geometry.matrix("K_left")), crop_dp=grid.crop_dp, stereo=stereo)
+    return GtSample(sample=sample, K_out=grid.intrinsics(geometry.calibration.K_left), crop_dp=grid.crop_dp, stereo=stereo)
 
 
 def build_pair(session: Session, pair_id: str, geometry: Geometry, backend: DisparityBackend, method: str) -> GtSample:

@@ -103,9 +103,7 @@ def pair_pointcloud(session: Session, pair_id: str, out: str | Path, step: int =
     if step < 1:
         raise SessionError(f"--step must be at least 1 (got {step}).")
     sample = load_built_sample(session, pair_id)
-    calib = load_calibration(session)
-    D = np.asarray(calib["D_left"], np.float64)
-    pts = sample_points(sample["inv_depth"], sample["mask"], sample["rgb"], sample["K_out"], D, step)
+    pts = sample_points(sample["inv_depth"], sample["mask"], sample["rgb"], sample["K_out"], load_calibration(session).D_left, step)
     prov = provenance({"pair": session.pairs_dir / f"{pair_id}.npz", "calibration": session.calibration_path})
     comments = [f"dcdp pointcloud of {session.name} pair {pair_id}: metres, original left camera frame (x right, y down, z forward)",
                 "provenance " + json.dumps(prov, sort_keys=True)]

@@ -89,7 +89,7 @@ def evaluate_shards_against_truth(session: Session, shard_paths: list) -> dict[s
 def _calibration_size(session: Session) -> tuple[int, int]:
     from ..calib.session_stage import load_calibration
 
-    return tuple(load_calibration(session)["image_size"])
+    return load_calibration(session).image_size
 
 
 class TruthBackend:
@@ -110,15 +110,15 @@ class TruthBackend:
 
     def disparity(self, left: np.ndarray, right: np.ndarray, max_disp: int) -> tuple[np.ndarray, np.ndarray]:
         h, w = left.shape[:2]
-        g = self.geometry
-        s = w / g.calibration["rectified_size"][0]
-        P1, P2 = g.matrix("P1").copy(), g.matrix("P2").copy()
+        c = self.geometry.calibration
+        s = w / c.rectified_size[0]
+        P1, P2 = c.P1.copy(), c.P2.copy()
         for P in (P1, P2):
             P[:2, :] *= s
-            P[0, 2] = (g.matrix("P1")[0, 2] + 0.5) * s - 0.5
-            P[1, 2] = (g.matrix("P1")[1, 2] + 0.5) * s - 0.5
-        P2[0, 3] = g.matrix("P2")[0, 3] * s
-        d = self.truth.rectified_disparity(self.pair_id, g.matrix("R1"), g.matrix("R2"), P1, P2, (w, h))
+            P[0, 2] = (c.P1[0, 2] + 0.5) * s - 0.5
+            P[1, 2] = (c.P1[1, 2] + 0.5) * s - 0.5
+        P2[0, 3] = c.P2[0, 3] * s
+        d = self.truth.rectified_disparity(self.pair_id, c.R1, c.R2, P1, P2, (w, h))
         return d, np.ones_like(d)
 
 
@@ -133,7 +133,7 @@ def right_view_unmatched(session: Session, pair_id: str, geometry: Any, tol_px: 
     """
     from ..calib.rectify import remap
 
-    w, h = (int(v) for v in geometry.calibration["rectified_size"])
+    w, h = geometry.calibration.rectified_size
     d = TruthBackend(session, pair_id, geometry).disparity(np.zeros((h, w), np.uint8), np.zeros((h, w), np.uint8), 0)[0]
     hit = d > 0
     r = np.where(hit, np.arange(w, dtype=np.float32)[None, :] - d, np.inf)

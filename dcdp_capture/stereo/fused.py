@@ -19,11 +19,13 @@ cost; until 2026-12-18 SGBM won every disagreement (stereo.md has both rules' fi
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
-from .backends import NetworkBackend
+if TYPE_CHECKING:  # backends.get_backend builds this backend: no import back at run time
+    from .backends import NetworkBackend
 
 CENSUS_RADIUS = 3  # 7x7 window: 48 neighbours, one uint64 code per pixel
 COST_WINDOW_PX = 9

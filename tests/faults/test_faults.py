@@ -83,7 +83,8 @@ def test_damaged_pair_files_are_rebuilt(built_session, run_cli, tmp_path):
 def test_a_second_writer_is_refused_with_the_holders_name_and_a_killed_holder_is_not_stale(built_session, run_cli):
     holder = subprocess.Popen(
         [sys.executable, "-c", "import sys, time; from dcdp_capture.locks import session_writer\n"
-         f"with session_writer({str(built_session.root)!r}, 'build-gt'):\n    print('held', flush=True); time.sleep(60)"],
+         "from dcdp_capture.session import Session\n"
+         f"with session_writer(Session({str(built_session.root)!r}), 'build-gt'):\n    print('held', flush=True); time.sleep(60)"],
         stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "held"

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
+from dcdp_capture.calib.calibration import StereoCalibration
 from dcdp_capture.config import GtConfig
 from dcdp_capture.gt.pair import Geometry, PairInputs, ground_truth
 
@@ -31,9 +32,12 @@ def ideal_geometry() -> Geometry:
     for side in ("left", "right"):
         m1, m2 = cv2.initUndistortRectifyMap(K, np.zeros(5), np.eye(3), K, (W, H), cv2.CV_16SC2)
         maps[f"{side}_map1"], maps[f"{side}_map2"] = m1, m2
-    calib = {"image_size": [W, H], "baseline_mm": B_MM, "K_left": K.tolist(), "D_left": [0.0] * 5, "R1": np.eye(3).tolist(),
-             "P1": P1.tolist()}
-    return Geometry(calib, maps)
+    P2 = P1.copy()
+    P2[0, 3] = -F_PX * B_MM
+    calib = {"image_size": [W, H], "rectified_size": [W, H], "calib_scale": 1.0, "baseline_mm": B_MM,
+             "K_left": K, "D_left": [0.0] * 5, "K_right": K, "D_right": [0.0] * 5, "R": np.eye(3), "T": [-B_MM, 0.0, 0.0],
+             "R1": np.eye(3), "R2": np.eye(3), "P1": P1, "P2": P2, "Q": np.eye(4)}
+    return Geometry(StereoCalibration.from_dict(calib), maps)
 
 
 def inputs(user_mask=None) -> PairInputs:
