@@ -42,7 +42,8 @@ def _model_choices() -> list[str]:
               help="--cmtl: RGB-D shards for the rgb stage (default: --data, used without its DP).")
 @size_option("128x96", "Random crop size for training.")
 @click.option("--epochs", default=10, show_default=True, type=click.IntRange(1, 100000), help="Epochs (of each stage with --cmtl).")
-@click.option("--batch-size", default=4, show_default=True, type=click.IntRange(1, 4096))
+@click.option("--batch", "--batch-size", "batch_size", default=4, show_default=True, type=click.IntRange(1, 4096),
+              help="Samples per optimizer step (per process under torchrun).")
 @click.option("--lr", default=5e-4, show_default=True, type=float, help="Initial learning rate (polynomial decay, power 0.9; docs/train.md).")
 @click.option("--seed", default=0, show_default=True)
 @click.option("--lam", default=30.0, show_default=True, type=click.FloatRange(0.0), help="Weight λ of the gradient-matching term (30 = the paper; "

@@ -29,7 +29,7 @@ def stereo() -> None:
               help="synth[:FAMILY,...][@LO,HI] (LO,HI: nearest disparity / width), sceneflow:PATH or folder:PATH; join several with '+'.")
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path), help="Run folder.")
 @click.option("--steps", default=20000, show_default=True, type=click.IntRange(1), help="Total optimizer steps.")
-@click.option("--batch", default=4, show_default=True, type=click.IntRange(1))
+@click.option("--batch", "--batch-size", "batch_size", default=4, show_default=True, type=click.IntRange(1), help="Samples per optimizer step.")
 @click.option("--size", default="384x256", show_default=True, metavar="WxH", help="Training crop.")
 @click.option("--seed", default=0, show_default=True, type=int)
 @device_option()
@@ -40,12 +40,13 @@ def stereo() -> None:
               help="Refinement steps at 1/8, 1/4 and (variants with a 1/2 level) 1/2 while training.")
 @click.option("--ckpt-every", default=250, show_default=True, type=click.IntRange(1), help="Checkpoint interval (steps).")
 @click.option("--threads", default=None, type=click.IntRange(1), help="CPU threads for torch (default: torch's choice).")
-@click.option("--resume", is_flag=True, help="Continue the run in --out from its last checkpoint.")
+@click.option("--resume", is_flag=True, hidden=True)  # no longer needed (the same command continues a run): kept for old scripts
 @click.option("--init", "init", default=None, metavar="CKPT|shipped",
               help="Fine-tune: start from these weights (same variant, or -s weights for -s2) with a fresh optimizer and schedule.")
 @json_option
-def train(data, out, steps, batch, size, seed, device, variant, lr, max_disp, iters, ckpt_every, threads, resume, init, as_json):
-    """Train (or --resume) a stereo network; checkpoints, log.csv and loss.png go to --out."""
+def train(data, out, steps, batch_size, size, seed, device, variant, lr, max_disp, iters, ckpt_every, threads, resume, init, as_json):
+    """Train a stereo network; checkpoints, log.csv and loss.png go to --out. The same command again
+    continues the run there (its settings may not change; --steps may grow)."""
     import torch
 
     from ..stereo.model import get_config
@@ -65,10 +66,10 @@ def train(data, out, steps, batch, size, seed, device, variant, lr, max_disp, it
         init = shipped_weights()
         if init is None:
             raise click.ClickException("--init shipped: no stereo weights are bundled with this installation.")
-    args = TrainArgs(data=data, out=str(out), steps=steps, batch=batch, size=(w, h), seed=seed, device=device,
+    args = TrainArgs(data=data, out=str(out), steps=steps, batch_size=batch_size, crop_wh=(w, h), seed=seed, device=device,
                      variant=variant, lr=lr, max_disp=max_disp, iters=counts, ckpt_every=ckpt_every,
                      init=str(init) if init else None)
-    summary = run_train(args, progress=progress, resume=resume)
+    summary = run_train(args, progress=progress)
     if as_json:
         emit_json(summary)
     else:

@@ -10,7 +10,7 @@ no-op and training runs in one process, as before.
   is the same sequence of global batches whatever the number of processes): each epoch is a
   permutation seeded by (seed, epoch), rank r takes every world-th item from position r. Rank r's
   step-s batch is therefore its share of the global batch the single process would see at step s
-  (global batch = per-rank ``--batch-size`` × world size).
+  (global batch = per-rank ``--batch`` × world size).
 - BatchNorm: converted to SyncBatchNorm on NCCL (statistics over the global batch). torch's
   SyncBatchNorm runs on GPUs only, so on gloo/CPU each rank normalises with the statistics of its
   own per-rank batch (and DDP copies rank 0's running statistics to the others at each forward).

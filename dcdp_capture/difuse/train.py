@@ -2,8 +2,8 @@
 
 It takes exactly the options of ``dcdp train`` (it runs that command through the ``dcdp`` root,
 so user errors still end in one sentence and exit code 2). Each process reads torchrun's
-RANK / WORLD_SIZE / LOCAL_RANK and joins the process group (distributed.py); ``--batch-size``
-is per process, so the global batch is N × --batch-size. ``python -m dcdp_capture.difuse.train``
+RANK / WORLD_SIZE / LOCAL_RANK and joins the process group (distributed.py); ``--batch``
+is per process, so the global batch is N × --batch. ``python -m dcdp_capture.difuse.train``
 without torchrun is the same as ``dcdp train``.
 """
 

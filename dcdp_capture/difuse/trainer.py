@@ -24,9 +24,9 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Subset
 
-from ..errors import DcdpError
 from ..fsutil import atomic_path, atomic_write_json, atomic_write_text, provenance
 from ..progress import Say
+from ..runs import check_continuation
 from ..shards import ShardError
 from ..shards.dataset import ShardDataset
 from . import distributed as ddp
@@ -36,6 +36,16 @@ from .metrics import dp_metrics, mean_metrics
 from .model import create_model
 
 LOG_FIELDS = ("epoch", "step", "lr", "train_loss", "val_loss", "val_aiwe1", "val_aiwe2", "val_one_minus_srcc", "seconds")
+
+
+# what defines a run: continuing it must not change them (epochs may grow; runs.py)
+FIXED = ("model", "model_overrides", "crop_wh", "batch_size", "lr", "lr_power", "lam", "lam_delay", "alignment", "trim",
+         "confidence_weight", "seed", "val_fraction", "init_dp", "init_rgb")
+FLAGS = {"model": "--model", "crop_wh": "--size", "batch_size": "--batch", "lr": "--lr", "lam": "--lam", "lam_delay": "--lam-delay",
+         "alignment": "--alignment", "trim": "--trim", "confidence_weight": "--confidence-weight", "seed": "--seed",
+         "init_dp": "--init-dp", "init_rgb": "--init-rgb"}
+# runs saved before a setting existed were trained with this value of it
+BEFORE = {"alignment": "lstsq", "trim": 0.0, "confidence_weight": False}
 
 
 @dataclass(frozen=True)
@@ -162,9 +172,7 @@ def train(data: list[Path], out_dir: Path, cfg: TrainConfig, progress: Say | Non
     start_epoch, step, best, rows = 0, 0, math.inf, []
     if last.exists():
         record = torch.load(last, map_location=device, weights_only=False)
-        if record.get("train_config", {}).get("model") != cfg.model:
-            raise DcdpError(f"{out_dir} holds a '{record['train_config']['model']}' run; use another --out for '{cfg.model}'.")
-        _check_same_loss(out_dir, record.get("train_config", {}), cfg)
+        check_continuation(out_dir, record.get("train_config", {}), dataclasses.asdict(cfg), FIXED, before=BEFORE, flags=FLAGS)
         model.load_state_dict(record["state_dict"])
         optimizer.load_state_dict(record["optimizer"])
         if amp and "scaler" in record:
@@ -233,19 +241,6 @@ def imagenet_init(model: torch.nn.Module, cfg: TrainConfig, say: Say) -> dict[st
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     say(f"RGB encoder: ImageNet weights from {path} ({loaded['loaded']} tensors, sha256 {digest[:12]})")
     return {"choice": cfg.rgb_pretrained, "path": str(path), "sha256": digest, "tensors": loaded["loaded"]}
-
-
-# runs saved before the loss had these settings were trained with these values
-_LOSS_KEYS = {"alignment": "lstsq", "trim": 0.0}
-
-
-def _check_same_loss(out_dir: Path, saved: dict[str, Any], cfg: TrainConfig) -> None:
-    """A run continues with the loss it started with: a changed alignment or trim is refused."""
-    for key, before in _LOSS_KEYS.items():
-        was, now = saved.get(key, before), getattr(cfg, key)
-        if was != now:
-            flag = f"--{key} {was}"
-            raise DcdpError(f"{out_dir} was trained with {key} {was!r}, not {now!r}; pass {flag} to continue it, or use another --out.")
 
 
 def _score(row: dict[str, Any]) -> float:

@@ -22,15 +22,18 @@ from typing import Callable
 import torch
 
 from ..devices import torch_device
-from ..errors import DcdpError
 from ..fsutil import atomic_write_json, atomic_write_text, provenance
+from ..runs import check_continuation
 from .augment import AugmentConfig
 from .checkpoint import init_from, read_checkpoint, save_checkpoint
 from .data import make_batch, open_source
 from .model import create_model, level_iters
 
-# the arguments that define a run; a resume must not change them (steps may grow)
-FIXED = ("data", "variant", "batch", "size", "seed", "lr", "max_disp", "init")
+# the arguments that define a run; continuing it must not change them (steps may grow: runs.py)
+FIXED = ("data", "variant", "batch_size", "crop_wh", "seed", "lr", "max_disp", "init")
+FLAGS = {"data": "--data", "variant": "--model", "batch_size": "--batch", "crop_wh": "--size", "seed": "--seed", "lr": "--lr",
+         "max_disp": "--max-disp", "init": "--init"}
+RENAMED = {"batch": "batch_size", "size": "crop_wh"}  # the names of runs saved before the trainers shared one vocabulary
 
 
 @dataclass
@@ -38,8 +41,8 @@ class TrainArgs:
     data: str
     out: str
     steps: int = 20000
-    batch: int = 4
-    size: tuple[int, int] = (384, 256)  # crop (w, h)
+    batch_size: int = 4
+    crop_wh: tuple[int, int] = (384, 256)  # training crop (w, h)
     seed: int = 0
     device: str = "cpu"
     variant: str = "dcdp-stereo-s2"
@@ -82,23 +85,19 @@ def _write_log(run: Path, history: list[dict]) -> None:
         plot_loss(history, run / "loss.png")
 
 
-def train(args: TrainArgs, progress: Callable[[str], None] = print, resume: bool = False) -> dict:
-    """Train (or resume) the run in ``args.out``; returns a summary dict."""
+def train(args: TrainArgs, progress: Callable[[str], None] = print) -> dict:
+    """Train the run in ``args.out``, or continue it from its last checkpoint (runs.py); returns a summary dict."""
     run = Path(args.out)
     ckpt_path = run / "checkpoints" / "last.pt"
     record = None
     if ckpt_path.exists():
-        if not resume:
-            raise DcdpError(f"{run} already holds a training run; add --resume to continue it or choose another --out.")
         record = read_checkpoint(ckpt_path)
-        stored = record.get("train_args", {})
-        changed = [k for k in FIXED if k in stored and _norm(stored[k]) != _norm(getattr(args, k))]
-        if changed:
-            raise DcdpError(f"--resume cannot change {', '.join(changed)} of {run} (stored: {[stored[k] for k in changed]}).")
+        stored = {RENAMED.get(k, k): v for k, v in record.get("train_args", {}).items()}
+        check_continuation(run, stored, asdict(args), FIXED, flags=FLAGS)
     device = torch_device(args.device)
     # before anything is written: a bad --data spec or folder must leave no half-made run behind.
     # Synthetic scenes are rendered a quarter larger than the crop (room for scale and crop augmentation).
-    sources = open_source(args.data, size=(args.size[0] * 5 // 4, args.size[1] * 5 // 4))
+    sources = open_source(args.data, size=(args.crop_wh[0] * 5 // 4, args.crop_wh[1] * 5 // 4))
     torch.manual_seed(args.seed)
     model = create_model(args.variant, max_disp=args.max_disp)
     if args.init and record is None:  # a resumed run has its own weights in last.pt
@@ -118,7 +117,7 @@ def train(args: TrainArgs, progress: Callable[[str], None] = print, resume: bool
         progress(f"resuming {run} at step {step}")
     else:
         atomic_write_json(run / "run.json", {"train_args": asdict(args), "model": asdict(model.cfg), "provenance": provenance()})
-    aug = AugmentConfig(crop=tuple(args.size))
+    aug = AugmentConfig(crop=tuple(args.crop_wh))
 
     def checkpoint() -> None:
         save_checkpoint(ckpt_path, model, optimizer=opt.state_dict(), step=step, history=history,
@@ -133,7 +132,7 @@ def train(args: TrainArgs, progress: Callable[[str], None] = print, resume: bool
             lr = lr_at(step, args.steps, args.lr)
             for group in opt.param_groups:
                 group["lr"] = lr
-            b = {k: v.to(device) for k, v in make_batch(sources, args.seed, step, args.batch, aug).items()}
+            b = {k: v.to(device) for k, v in make_batch(sources, args.seed, step, args.batch_size, aug).items()}
             valid = b["valid"] & (b["disp"] < args.max_disp)
             i8, i4, i2 = level_iters(args.iters)
             preds = model(b["left"], b["right"], iters8=i8, iters4=i4, max_disp=args.max_disp, iters2=i2)
@@ -166,9 +165,5 @@ def train(args: TrainArgs, progress: Callable[[str], None] = print, resume: bool
     save_checkpoint(run / "model.pt", model, step=step, train_args=asdict(args), provenance=provenance())
     last = history[-1] if history else {}
     return {"run": str(run), "steps": step, "seconds": round(time.time() - t_start, 1), **{k: last.get(k) for k in ("loss", "epe_px", "bad2_pct")}}
-
-
-def _norm(v):
-    return list(v) if isinstance(v, (list, tuple)) else v
 
 

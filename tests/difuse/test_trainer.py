@@ -66,9 +66,9 @@ def test_training_learns_checkpoints_and_resumes(tmp_path):
     assert more["epochs_done"] == 5 and int(rows[-1]["step"]) > int(rows[-2]["step"])
     model, record = load_checkpoint(run / "last.pt")
     assert record["epoch"] == 4 and record["model_name"] == "dp" and model.config.dp_axis == "y"
-    with pytest.raises(DcdpError, match="holds a 'dp' run"):
+    with pytest.raises(DcdpError, match=r"trained with --model 'dp' \(now 'rgb'\).*another --out"):
         train(data, run, TrainConfig(model="rgb", crop_wh=(48, 32), epochs=1))
-    with pytest.raises(DcdpError, match="trained with alignment 'median'.*--alignment median"):  # a run keeps its loss
+    with pytest.raises(DcdpError, match=r"trained with --alignment 'median' \(now 'lstsq'\)"):  # a run keeps its loss
         train(data, run, TrainConfig(**{**cfg.__dict__, "epochs": 6, "alignment": "lstsq"}))
     assert json.loads((run / "config.json").read_text())["train"]["alignment"] == "median"
 

@@ -15,7 +15,7 @@ torch.set_num_threads(1)
 
 
 def _args(out, steps, **kw) -> TrainArgs:
-    base = dict(data="synth", out=str(out), steps=steps, batch=2, size=(64, 48), seed=3, variant="dcdp-stereo-xs",
+    base = dict(data="synth", out=str(out), steps=steps, batch_size=2, crop_wh=(64, 48), seed=3, variant="dcdp-stereo-xs",
                 max_disp=48, ckpt_every=2, log_every=1)
     base.update(kw)
     return TrainArgs(**base)
@@ -23,12 +23,12 @@ def _args(out, steps, **kw) -> TrainArgs:
 
 def test_a_finished_run_can_be_extended(tmp_path):
     train(_args(tmp_path / "b", 2), progress=lambda m: None)
-    summary = train(_args(tmp_path / "b", 4), progress=lambda m: None, resume=True)  # --steps may grow
+    summary = train(_args(tmp_path / "b", 4), progress=lambda m: None)  # --steps may grow
     b = read_checkpoint(tmp_path / "b" / "checkpoints" / "last.pt")
     assert summary["steps"] == b["step"] == 4
     assert [r["step"] for r in b["history"]] == [1, 2, 3, 4]
     said = []
-    again = train(_args(tmp_path / "b", 4), progress=said.append, resume=True)
+    again = train(_args(tmp_path / "b", 4), progress=said.append)
     assert again["steps"] == 4 and again["seconds"] == 0.0 and "complete" in said[0]
     rows = list(csv.DictReader(open(tmp_path / "b" / "log.csv")))
     assert len(rows) == 4 and (tmp_path / "b" / "loss.png").stat().st_size > 1000
@@ -52,19 +52,34 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         train(_args(tmp_path / "part", 4), progress=lambda m: None)
     assert read_checkpoint(tmp_path / "part" / "checkpoints" / "last.pt")["step"] == 2  # saved at the interrupt
-    train(_args(tmp_path / "part", 4), progress=lambda m: None, resume=True)
+    train(_args(tmp_path / "part", 4), progress=lambda m: None)
     full = read_checkpoint(tmp_path / "full" / "checkpoints" / "last.pt")["model"]
     resumed = read_checkpoint(tmp_path / "part" / "checkpoints" / "last.pt")["model"]
     for k in full:
         assert torch.allclose(full[k], resumed[k], atol=1e-6), k
 
 
-def test_existing_run_needs_resume_and_same_settings(tmp_path):
+def test_an_existing_run_continues_only_with_its_own_settings(tmp_path):
     train(_args(tmp_path / "r", 1), progress=lambda m: None)
-    with pytest.raises(DcdpError, match="--resume"):
-        train(_args(tmp_path / "r", 2), progress=lambda m: None)
-    with pytest.raises(DcdpError, match="cannot change batch"):
-        train(_args(tmp_path / "r", 2, batch=3), progress=lambda m: None, resume=True)
+    with pytest.raises(DcdpError, match=r"trained with --batch 2 \(now 3\), --size 64x48 \(now 72x48\).*another --out"):
+        train(_args(tmp_path / "r", 2, batch_size=3, crop_wh=(72, 48)), progress=lambda m: None)
+    said = []
+    assert train(_args(tmp_path / "r", 2), progress=said.append)["steps"] == 2  # the same settings: it continues
+    assert any("resuming" in m for m in said)
+
+
+def test_runs_saved_under_the_old_names_are_still_checked(tmp_path):
+    import dcdp_capture.stereo.checkpoint as ck
+
+    train(_args(tmp_path / "old", 1), progress=lambda m: None)
+    path = tmp_path / "old" / "checkpoints" / "last.pt"
+    record = torch.load(path, weights_only=False)
+    args = record["train_args"]
+    args["batch"], args["size"] = args.pop("batch_size"), args.pop("crop_wh")  # as saved before the shared vocabulary
+    torch.save(record, path)
+    assert ck.read_checkpoint(path)["train_args"]["batch"] == 2
+    with pytest.raises(DcdpError, match=r"--batch 2 \(now 3\)"):
+        train(_args(tmp_path / "old", 2, batch_size=3), progress=lambda m: None)
 
 
 def test_one_cycle_schedule():
