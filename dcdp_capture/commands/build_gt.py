@@ -11,7 +11,8 @@ from .options import device_option, emit_json, force_option, json_option, progre
 @click.command("build-gt")
 @session_argument
 @click.option("--backproject", type=click.Choice(["exact", "sign"]), help="Override [gt] backproject.")
-@click.option("--model", help="Disparity backend: shipped, sgbm, or a checkpoint path (overrides [gt] stereo_model).")
+@click.option("--stereo-model", "--model", "model",
+              help="Disparity backend: shipped, fused, sgbm, sgbm-raw, a checkpoint PATH or fused:PATH (overrides [gt] stereo_model).")
 @device_option("torch device for a network backend.")
 @click.option("--workers", default=1, show_default=True, type=click.IntRange(1, 64), help="Processes over pairs.")
 @force_option

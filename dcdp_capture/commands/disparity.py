@@ -15,7 +15,7 @@ from .options import SessionType, device_option, emit_json, force_option, json_o
 @click.argument("right", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="Disparity .npy: float32 (H, W), px, x_right = x_left - d.")
-@click.option("--model", default=None,
+@click.option("--stereo-model", "--model", "model", default=None,
               help="'shipped' (bundled weights), 'fused' (SGBM and the network), 'sgbm' (SGBM + WLS), 'sgbm-raw', "
                    "a checkpoint PATH or 'fused:PATH' (default: [gt] stereo_model, shipped).")
 @click.option("--max-disp", default=256, show_default=True, type=click.IntRange(8), help="Largest disparity searched (px of LEFT).")

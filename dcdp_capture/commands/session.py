@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from ..errors import ConfigError
 from ..session import Session, sessions_root
 from ..summary import session_summary
 from .options import emit_json, json_option, session_argument
@@ -54,12 +55,25 @@ def init(folder: Path | None) -> None:
 @session_argument
 @json_option
 def show(session: Session, as_json: bool) -> None:
-    """Counts per folder, missing sides, stages done and flagged pairs."""
+    """Counts per folder, missing sides, stages done, flagged pairs, outputs; checks session.toml."""
     summary = session_summary(session)
+    try:
+        session.config  # every stage reads it: a bad key shows here, not in the middle of build-gt
+        config_error = None
+    except ConfigError as exc:
+        config_error = str(exc)
+    summary["config_error"] = config_error
     if as_json:
         emit_json(summary)
-        return
+    else:
+        _print_summary(session, summary)
+    if config_error:
+        raise click.ClickException(config_error)
+
+
+def _print_summary(session: Session, summary: dict) -> None:
     click.echo(f"session {session.name}  ({session.root})")
+    click.echo(f"config: {session.config_path}" + (" (invalid: see below)" if summary["config_error"] else " (valid)"))
     click.echo("files:")
     for folder, count in summary["counts"].items():
         click.echo(f"  {folder:<14} {count:5d}")

@@ -98,7 +98,8 @@ def synth(out, count, size, families, seed, supersample, near_disp):
 
 @stereo.command("adapt")
 @session_argument
-@click.option("--model", default=None, help="The network to adapt: shipped, fused, a checkpoint PATH or fused:PATH (default: [gt] stereo_model).")
+@click.option("--stereo-model", "--model", "model", default=None,
+              help="The network to adapt: shipped, fused, a checkpoint PATH or fused:PATH (default: [gt] stereo_model).")
 @device_option()
 @click.option("--threads", default=None, type=click.IntRange(1), help="CPU threads for torch (default: torch's choice).")
 @force_option
@@ -119,7 +120,7 @@ def adapt(session, model, device, threads, force, as_json):
     model = model or session.config.gt.stereo_model
     network = network_of(get_backend(model, device))
     if network is None:
-        raise click.UsageError(f"--model {model}: adaptation needs a network (shipped, fused or a checkpoint), not SGBM.")
+        raise click.UsageError(f"--stereo-model {model}: adaptation needs a network (shipped, fused or a checkpoint), not SGBM.")
     result = adapt_session(session, network, buildable_pairs(session), force=force, progress=progress)
     summary = {"weights": session.rel(result.path), "key": result.key, "pairs": result.pairs, "reused": result.reused,
                "seconds": round(result.seconds, 1), "base": model}

@@ -149,7 +149,7 @@ def network_backend(model: str, device: str = "cpu", iters: tuple[int, ...] | No
         path = shipped_weights()
         if path is None:
             raise DcdpError(
-                "no trained stereo weights are bundled with this dcdp yet; use --model sgbm or a checkpoint PATH "
+                "no trained stereo weights are bundled with this dcdp yet; use --stereo-model sgbm or a checkpoint PATH "
                 "(train one with `dcdp stereo train`)."
             )
         return NetworkBackend(path, device, iters=iters, flip_check=flip_check)

@@ -4,7 +4,7 @@ Run folder::
 
     RUN/run.json              arguments, model config, provenance (fixed at the first start)
     RUN/checkpoints/last.pt   model + optimizer + step + loss history (atomic; also at Ctrl-C)
-    RUN/model.pt              weights only, written at the end (use with --model)
+    RUN/model.pt              weights only, written at the end (use with --stereo-model)
     RUN/log.csv               step, loss, epe_px, bad2_pct, lr, seconds
     RUN/loss.png              the loss curve
 """

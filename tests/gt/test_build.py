@@ -66,7 +66,7 @@ def test_nothing_built_is_not_success_and_printed_paths_paste(run_cli, truth_ses
     command from another working directory."""
     import json
 
-    result = run_cli("build-gt", str(truth_session.root), "--model", "sgbm", "--json")
+    result = run_cli("build-gt", str(truth_session.root), "--stereo-model", "sgbm", "--json")
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     assert summary["session_path"] == str(truth_session.root.resolve())

@@ -26,7 +26,7 @@ def _pair_files(tmp_path):
 def test_disparity_sgbm_outputs(tmp_path, run_cli):
     left, right = _pair_files(tmp_path)
     out = tmp_path / "d.npy"
-    res = run_cli("disparity", left, right, "--out", out, "--model", "sgbm", "--max-disp", 48,
+    res = run_cli("disparity", left, right, "--out", out, "--stereo-model", "sgbm", "--max-disp", 48,
                   "--png", tmp_path / "d.png", "--confidence", tmp_path / "c.npy", "--json")
     assert res.exit_code == 0, res.output
     d, c = np.load(out), np.load(tmp_path / "c.npy")
