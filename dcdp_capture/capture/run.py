@@ -19,6 +19,7 @@ from typing import Any, Callable
 
 from ..config import SessionConfig
 from ..errors import DcdpError
+from ..progress import Steps
 from ..session import Session
 from .adb import RemoteFile
 from .errors import DiskFullError, ShotTimeout
@@ -237,6 +238,7 @@ class Capture:
             return result
         with self.session.update_manifest() as manifest:
             manifest.set_stage(STAGE, "running", kind=self.kind, trigger=self.trigger.name, target=target)
+        steps: Steps | None = None
         try:
             check_free_space(self.session, self.cfg, target - have)
             self.trigger.open()
@@ -245,6 +247,8 @@ class Capture:
                 f"{s} {o.offset_ms:+.1f} ms (rtt {o.rtt_ms:.1f} ms)" for s, o in self.offsets.items()))
             self.seen = {side: src.listing().paths() for side, src in self.sources.items()}
             shots = 0
+            # an ETA on every pair's line; no bar under a manual trigger's prompts
+            steps = Steps(target - have, "pairs", self.progress, bar=False if self.trigger.name == "manual" else None)
             while have < target:
                 check_free_space(self.session, self.cfg)
                 every = self.cfg.trigger.resync_every
@@ -263,7 +267,7 @@ class Capture:
                     if entry["flags"]:
                         result.flagged.append(pair_id)
                         flag = "  FLAGGED: " + "; ".join(f"{k} {v}" for k, v in entry["flags"].items())
-                    self.progress(f"[{self.kind} {have}/{target}] pair {pair_id}  sync {sync:+.1f} ms{flag}")
+                    steps.done(f"[{self.kind} {have}/{target}] pair {pair_id}  sync {sync:+.1f} ms{flag}")
                 shots += 1
                 if self.cfg.trigger.interval_s and have < target:
                     time.sleep(self.cfg.trigger.interval_s)
@@ -281,6 +285,8 @@ class Capture:
             raise
         finally:
             clear_staging(self.session)
+            if steps is not None:
+                steps.close()
         result.total = have
         self._finish("done", result)
         return result

@@ -26,7 +26,7 @@ def test_sim_trigger_makes_a_session_with_truth(run_cli, sessions_root):
     session = _new(run_cli, "sim", sessions_root)
     r = run_cli("capture", "sim", "--trigger", "sim", "--calib", "--count", "2", "--size", "160x120")
     assert r.exit_code == 0, r.output
-    assert "[calib 2/2] pair 0002" in r.stderr
+    assert "[calib 2/2] pair 0002" in r.stderr and "left)" in r.stderr  # each pair's line ends with the time and an ETA
     r = run_cli("capture", "sim", "--trigger", "sim", "--count", "2", "--size", "160x120", "--json")
     assert r.exit_code == 0, r.output
     assert json.loads(r.stdout)["captured"] == ["0001", "0002"]
