@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
+import tempfile
 from pathlib import Path
+from typing import Iterator
 
 import pytest
 from click.testing import CliRunner
@@ -102,3 +105,53 @@ def built_session_template(truth_session_template, tmp_path_factory) -> Path:
 def built_session(built_session_template, tmp_path) -> Session:
     """A private copy, under the template's name (a session's shards are named after its folder)."""
     return private_copy(built_session_template, tmp_path / "built" / built_session_template.name)
+
+
+# --------------------------------------------------------------------------- a real headless browser
+
+
+def _browser_paths() -> tuple[str | None, str | None]:
+    browser = os.environ.get("DCDP_CHROMIUM") or next(
+        (p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None)
+    driver = os.environ.get("DCDP_CHROMEDRIVER") or shutil.which("chromedriver")
+    return browser, driver
+
+
+@pytest.fixture(scope="session")
+def chromium() -> tuple[str, str]:
+    """(browser, chromedriver) paths, or a skip with the reason (before any session is built)."""
+    if importlib.util.find_spec("selenium") is None:
+        pytest.skip("selenium is not installed (pip install -e '.[test]')")
+    binary, driver_path = _browser_paths()
+    if not binary or not Path(binary).exists():
+        pytest.skip("no Chromium found (apt-get install chromium chromium-driver, or set DCDP_CHROMIUM)")
+    if not driver_path or not Path(driver_path).exists():
+        pytest.skip("no chromedriver found (apt-get install chromium-driver, or set DCDP_CHROMEDRIVER)")
+    return binary, driver_path
+
+
+@pytest.fixture
+def browser(chromium) -> Iterator[object]:
+    """Headless Chromium driven by Selenium through the system chromedriver (nothing downloaded).
+
+    $DCDP_CHROMIUM / $DCDP_CHROMEDRIVER override where they are looked for.
+    """
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    binary, driver_path = chromium
+    profile = tempfile.mkdtemp(prefix="dcdp-chromium-")
+    options = webdriver.ChromeOptions()
+    options.binary_location = binary
+    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                 "--disable-dev-shm-usage", "--force-device-scale-factor=1", "--window-size=1280,860",
+                 f"--user-data-dir={profile}"):
+        options.add_argument(flag)
+    # an explicit driver path: Selenium Manager is never asked to download anything
+    driver = webdriver.Chrome(service=Service(executable_path=driver_path), options=options)
+    try:
+        yield driver
+    finally:
+        driver.quit()
+        shutil.rmtree(profile, ignore_errors=True)

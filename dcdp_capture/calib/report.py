@@ -33,14 +33,15 @@ def _save(fig, path: Path) -> None:
     _plt().close(fig)
 
 
-def fig_coverage(path: Path, corners: dict[str, tuple[np.ndarray, np.ndarray]], calib_size: tuple[int, int]) -> None:
-    """Corner positions of every used view, one panel per camera (calibration-scale px)."""
+def fig_coverage(path: Path, corners: dict[str, tuple[np.ndarray, np.ndarray]], image_size: tuple[int, int], calib_scale: float) -> None:
+    """Corner positions of every used view, one panel per camera, in full-resolution px like the rest
+    of the report (detected at ``calib_scale``: x_full = (x + 0.5) / s - 0.5, the pixel-centre rule)."""
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    w, h = calib_size
+    w, h = image_size
     for ax, side, idx in zip(axes, ("left", "right"), (0, 1)):
         for vid, pair in corners.items():
-            c = pair[idx]
+            c = (np.asarray(pair[idx], np.float64) + 0.5) / calib_scale - 0.5
             (line,) = ax.plot(c[:, 0], c[:, 1], ".", ms=2.5)
             hull = cv2.convexHull(c.astype(np.float32)).reshape(-1, 2)
             ax.fill(hull[:, 0], hull[:, 1], color=line.get_color(), alpha=0.06)
@@ -48,7 +49,27 @@ def fig_coverage(path: Path, corners: dict[str, tuple[np.ndarray, np.ndarray]], 
         ax.set_ylim(h, 0)
         ax.set_aspect("equal")
         ax.set_title(f"{side} camera: corners of {len(corners)} views")
-        ax.set_xlabel("x (calibration px)")
+        ax.set_xlabel("x (full-resolution px)")
+    _save(fig, path)
+
+
+def fig_rejected(path: Path, views: list[tuple[str, str, np.ndarray | None]], max_views: int = 12) -> None:
+    """Thumbnails of rejected views (left camera) with the stage and reason on each: (view id, reason, image)."""
+    import textwrap
+
+    plt = _plt()
+    views = views[:max_views]
+    cols = min(4, len(views))
+    rows = (len(views) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 3.5 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, (vid, reason, img) in zip(axes.ravel(), views):
+        if img is not None:
+            ax.imshow(img, cmap="gray")
+        ax.set_title(f"view {vid}", fontsize=10, color="#b00")
+        ax.text(0.5, -0.02, "\n".join(textwrap.wrap(reason, 42)[:4]), transform=ax.transAxes, ha="center", va="top", fontsize=8)
+    fig.tight_layout()
     _save(fig, path)
 
 
@@ -171,6 +192,8 @@ def write_index(report_dir: Path, doc: dict[str, Any], figures: list[tuple[str, 
         parts.append("<h2>Rejected views</h2><table><tr><th>view</th><th>stage</th><th>reason</th></tr>")
         parts += [f"<tr><td>{esc(r['view'])}</td><td>{esc(r['stage'])}</td><td>{esc(r['reason'])}</td></tr>" for r in doc["views_rejected"]]
         parts.append("</table>")
+        if (report_dir / "rejected.png").exists():
+            parts.append("<img src='rejected.png' alt='rejected views with their reasons'>")
     for title, name in figures:
         parts.append(f"<h2>{esc(title)}</h2><img src='{esc(name)}' alt='{esc(title)}'>")
     parts.append("<h2>Parameters (full resolution) with standard deviations</h2><table><tr><th>parameter</th><th>value</th><th>σ</th></tr>")

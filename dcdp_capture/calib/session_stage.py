@@ -16,7 +16,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from ..errors import SessionError
+from ..errors import ImageReadError, SessionError
 from ..fsutil import atomic_path, atomic_write_json, provenance, sha256_file
 from ..imageio import read_image, write_image
 from ..locks import writes_session
@@ -119,6 +119,25 @@ def load_calibration(session: Session) -> StereoCalibration:
     return read_calibration(path)
 
 
+def _rejected_thumbnails(session: Session, rejected: list[dict[str, Any]], path: Path) -> None:
+    """rejected.png: each rejected view's left image, small, with why (none: the file is removed)."""
+    if not rejected:
+        path.unlink(missing_ok=True)
+        return
+    views = []
+    for r in rejected:
+        found = session.find_image("calib", "left", r["view"])
+        img = None
+        if found is not None:
+            try:
+                img = read_image(found, gray=True)
+                img = cv2.resize(img, None, fx=320 / img.shape[1], fy=320 / img.shape[1], interpolation=cv2.INTER_AREA)
+            except ImageReadError:  # an unreadable image is itself a reason a view was rejected: show the text alone
+                img = None
+        views.append((r["view"], f"{r['stage']}: {r['reason']}", img))
+    rep.fig_rejected(path, views)
+
+
 def _rectified_calib_pair(session: Session, views_used, maps: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
     for vid in views_used:
         lp, rp = session.find_image("calib", "left", vid), session.find_image("calib", "right", vid)
@@ -135,8 +154,9 @@ def write_report(session: Session, doc: dict[str, Any], say: Say = _quiet, stage
     figures: list[tuple[str, str]] = []
     with np.load(session.corners_path) as data:
         corners = {str(i): (data[f"{i}_left"], data[f"{i}_right"]) for i in data["ids"]}
-    rep.fig_coverage(rdir / "coverage.png", corners, tuple(doc["calib_size"]))
+    rep.fig_coverage(rdir / "coverage.png", corners, tuple(doc["image_size"]), float(doc["calib_scale"]))
     figures.append(("Corner coverage per camera", "coverage.png"))
+    _rejected_thumbnails(session, doc["views_rejected"], rdir / "rejected.png")
     rep.fig_per_view(rdir / "per_view_rms.png", doc["per_view_rms_calib_px"], doc["views_rejected"])
     figures.append(("Per-view RMS", "per_view_rms.png"))
     pair = _rectified_calib_pair(session, doc["views_used"], load_maps(session.maps_path))

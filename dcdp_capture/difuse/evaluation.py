@@ -58,7 +58,7 @@ def evaluate(checkpoint: Path, data: list[Path], out_dir: Path | None = None, de
             images = {"rgb": lambda t: t.permute(1, 2, 0).numpy(), "dp_left": lambda t: t[0].numpy()}
             # the scored window (all of it under "dcdp")
             views = {name: center_crop(to_hwc(item[name]), *gt.shape) for name, to_hwc in images.items() if name in item}
-            shown.append((views, scored_pred, gt, conf))
+            shown.append((reader.pair_id(sample_index), views, scored_pred, gt, conf))
         steps.done(f"  [{k + 1}/{len(dataset)}] {reader.pair_id(sample_index)}: "
                    + ", ".join(f"{METRIC_NAMES[m]} {v:.4f}" for m, v in per_image[-1].items()))
     steps.close()
@@ -91,16 +91,21 @@ def _figure(shown, out_png: Path) -> None:
     if not shown:
         return
     cols = ["RGB", "DP left", "truth (inverse depth)", "prediction", "|error| after affine fit"]
-    fig, axes = plt.subplots(len(shown), len(cols), figsize=(2.8 * len(cols), 2.3 * len(shown)), squeeze=False)
-    for row, (item, pred, gt, conf) in zip(axes, shown):
+    bars = {"truth (inverse depth)": "truth's unit", "prediction": "relative", "|error| after affine fit": "truth's unit"}
+    fig, axes = plt.subplots(len(shown), len(cols), figsize=(3.3 * len(cols), 2.7 * len(shown)), squeeze=False)
+    turbo = plt.get_cmap("turbo").with_extremes(bad="#9a9a9a")  # no ground truth: grey
+    for row, (pair_id, item, pred, gt, conf) in zip(axes, shown):
         fitted = _affine_fit(pred, gt, conf)
         panels = [item.get("rgb", np.zeros_like(gt)), item.get("dp_left", np.zeros_like(gt)),
                   np.where(conf > 0, gt, np.nan), pred, np.where(conf > 0, np.abs(fitted - gt), np.nan)]
         for ax, img, title in zip(row, panels, cols):
-            ax.imshow(img, cmap=None if img.ndim == 3 else ("gray" if title.startswith("DP") else "turbo"))
+            im = ax.imshow(img, cmap=None if img.ndim == 3 else ("gray" if title.startswith("DP") else turbo))
             ax.set_xticks([])
             ax.set_yticks([])
-            ax.set_title(title, fontsize=8)
+            ax.set_title(title, fontsize=10)
+            if title in bars:
+                fig.colorbar(im, ax=ax, fraction=0.046, pad=0.02, label=bars[title])
+        row[0].set_ylabel(f"pair {pair_id}", fontsize=11)
     fig.tight_layout()
     with atomic_path(out_png) as tmp:
         fig.savefig(tmp, dpi=80)
@@ -154,6 +159,23 @@ def _onto_grid(rgb: np.ndarray, rgb_path: Path, grid_hw: tuple[int, int], dp_pat
     return cv2.resize(rgb, (grid_hw[1], grid_hw[0]), interpolation=cv2.INTER_AREA)
 
 
+def with_colour_bar(img: np.ndarray, cmap, width_px: int | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 colour map of values in [0, 1] -> the same with a labelled bar to its right
+    (1 = near at the top, 0 = far at the bottom: relative inverse depth)."""
+    import cv2
+
+    h, w = img.shape[:2]
+    bw = width_px or max(24, w // 25)
+    ramp = np.linspace(1.0, 0.0, h)[:, None].repeat(bw, axis=1)
+    bar = (cmap(ramp)[..., :3] * 255).astype(np.uint8)
+    pad = np.full((h, max(8, bw // 3), 3), 255, np.uint8)
+    labels = np.full((h, bw * 3, 3), 255, np.uint8)
+    scale = max(0.35, h / 900)
+    for text, y in (("1 near", int(22 * scale / 0.6)), ("0 far", h - 8)):
+        cv2.putText(labels, text, (4, min(max(y, 12), h - 4)), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    return np.concatenate([img, pad, bar, labels], axis=1)
+
+
 @torch.no_grad()
 def predict_files(checkpoint: Path, rgb_path: Path | None, dp_left_path: Path | None, dp_right_path: Path | None,
                   out: Path, device: str = "cpu", black_level: float | None = None, white_level: float | None = None) -> np.ndarray:
@@ -195,7 +217,7 @@ def predict_files(checkpoint: Path, rgb_path: Path | None, dp_left_path: Path | 
         matplotlib.use("Agg")
         from matplotlib import colormaps
 
-        write_image(out, (colormaps["turbo"](pred)[..., :3] * 255).astype(np.uint8))
+        write_image(out, with_colour_bar((colormaps["turbo"](pred)[..., :3] * 255).astype(np.uint8), colormaps["turbo"]))
     else:
         raise DcdpError(f"--out {out}: write .npy (values) or .png (colour map).")
     return pred

@@ -4,12 +4,8 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import importlib.util
-import os
 import shutil
-import tempfile
 from pathlib import Path
-from typing import Iterator
 
 import pytest
 
@@ -77,50 +73,3 @@ def running_server(session: Session, max_side: int = MAX_SIDE):
 def serve():
     """serve(session[, max_side]) -> a context manager: a running server on a free loopback port."""
     return running_server
-
-
-def _browser_paths() -> tuple[str | None, str | None]:
-    browser = os.environ.get("DCDP_CHROMIUM") or next(
-        (p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None)
-    driver = os.environ.get("DCDP_CHROMEDRIVER") or shutil.which("chromedriver")
-    return browser, driver
-
-
-@pytest.fixture(scope="session")
-def chromium() -> tuple[str, str]:
-    """(browser, chromedriver) paths, or a skip with the reason (before any session is built)."""
-    if importlib.util.find_spec("selenium") is None:
-        pytest.skip("selenium is not installed (pip install -e '.[test]')")
-    binary, driver_path = _browser_paths()
-    if not binary or not Path(binary).exists():
-        pytest.skip("no Chromium found (apt-get install chromium chromium-driver, or set DCDP_CHROMIUM)")
-    if not driver_path or not Path(driver_path).exists():
-        pytest.skip("no chromedriver found (apt-get install chromium-driver, or set DCDP_CHROMEDRIVER)")
-    return binary, driver_path
-
-
-@pytest.fixture
-def browser(chromium) -> Iterator[object]:
-    """Headless Chromium driven by Selenium through the system chromedriver (nothing downloaded).
-
-    $DCDP_CHROMIUM / $DCDP_CHROMEDRIVER override where they are looked for.
-    """
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    binary, driver_path = chromium
-    profile = tempfile.mkdtemp(prefix="dcdp-chromium-")
-    options = webdriver.ChromeOptions()
-    options.binary_location = binary
-    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 "--disable-dev-shm-usage", "--force-device-scale-factor=1", "--window-size=1280,860",
-                 f"--user-data-dir={profile}"):
-        options.add_argument(flag)
-    # an explicit driver path: Selenium Manager is never asked to download anything
-    driver = webdriver.Chrome(service=Service(executable_path=driver_path), options=options)
-    try:
-        yield driver
-    finally:
-        driver.quit()
-        shutil.rmtree(profile, ignore_errors=True)

@@ -121,6 +121,19 @@ def test_evaluate_and_predict(tmp_path):
     assert pred.shape == (48, 64) and np.array_equal(np.load(tmp_path / "d.npy"), pred) and 0 < pred.min() <= pred.max() < 1
     with pytest.raises(DcdpError, match="needs both DP views"):
         predict_files(tmp_path / "run" / "best.pt", None, tmp_path / "l.png", None, tmp_path / "e.npy")
+    # the colour PNG: the map at the input's size, then a bar from near (top) to far (bottom)
+    predict_files(tmp_path / "run" / "best.pt", None, tmp_path / "l.png", tmp_path / "r.png", tmp_path / "d.png")
+    from dcdp_capture.imageio import read_image
+
+    png = read_image(tmp_path / "d.png")
+    assert png.shape[0] == 48 and png.shape[1] > 64 and png.dtype == np.uint8
+    from matplotlib import colormaps
+
+    expected = (colormaps["turbo"](pred)[..., :3] * 255).astype(np.uint8)
+    assert np.array_equal(png[:, :64], expected)
+    bar = png[:, 64 + 8 + 12]  # the middle of the bar: top is the colour of 1, bottom of 0
+    assert np.abs(bar[0].astype(int) - (np.array(colormaps["turbo"](1.0)[:3]) * 255).astype(int)).max() <= 2
+    assert np.abs(bar[-1].astype(int) - (np.array(colormaps["turbo"](0.0)[:3]) * 255).astype(int)).max() <= 2
 
 
 def test_bad_checkpoint_is_a_clear_error(tmp_path):
