@@ -18,7 +18,13 @@ from .options import device_option, emit_json, force_option, json_option, progre
 @force_option
 @json_option
 def build_gt(session: Session, backproject: str | None, model: str | None, device: str, workers: int, force: bool, as_json: bool) -> None:
-    """Rectify, stereo, back to the original left plane, crop, write out/shards/*.h5."""
+    """Rectify, stereo, back to the original left plane, crop, write out/shards/*.h5.
+
+    \b
+    Example:
+      dcdp build-gt s1
+      dcdp build-gt s1 --stereo-model fused --workers 2
+    """
     from ..errors import DcdpError
     from ..gt.build import build_session
 

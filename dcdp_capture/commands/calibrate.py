@@ -23,6 +23,10 @@ def calibrate(session: Session, force: bool, no_report: bool, as_json: bool) -> 
 
     Writes out/calibration.json, out/maps_full.npz (full-resolution rectification maps),
     out/corners.npz and out/report/index.html.
+
+    \b
+    Example:
+      dcdp calibrate s1
     """
     from ..calib.session_stage import calibrate_session
 
@@ -52,6 +56,10 @@ def rectify(session: Session, force: bool, full: bool, as_json: bool) -> None:
 
     Writes out/rectified/NNNN.jpg previews (and NNNN_left|right.png with --full) and
     out/rectified/residuals.json; flags misaligned pairs and drift in the manifest.
+
+    \b
+    Example:
+      dcdp rectify s1 --full
     """
     from ..calib.session_stage import rectify_session
 
@@ -76,6 +84,10 @@ def board(out: Path, cols: int | None, rows: int | None, square_mm: float | None
 
     Without options it draws the [board] that new sessions get. Print at 100 % and measure a square.
     Example: dcdp board --out board.pdf --cols 9 --rows 6 --square-mm 25
+
+    \b
+    Example:
+      dcdp board --out board.pdf --cols 9 --rows 6 --square-mm 25
     """
     from ..calib.board import board_size_mm, write_board
     from ..config import load_layers

@@ -32,6 +32,11 @@ def capture(session: Session, trigger_kind: str | None, calib: bool, count: int 
     pulls them, times them by EXIF corrected for each phone's clock offset, and names the
     pair NNNN. Pairs whose residual offset exceeds [trigger] max_sync_ms are flagged (see
     `dcdp session show`, drop and re-take with `dcdp session drop`).
+
+    \b
+    Example:
+      dcdp capture s1 --calib --count 30 --trigger usb
+      dcdp capture s1 --count 150 --trigger usb
     """
     from ..capture.rig import build_rig, capture_pairs
     from ..capture.run import DEFAULT_COUNT

@@ -23,7 +23,12 @@ from .options import emit_json, json_option, progress, size_option
 @json_option
 def demo(out_dir: Path, size: tuple[int, int], calib_views: int, pairs: int, seed: int, train_epochs: int, workers: int,
          stereo_model: str, as_json: bool) -> None:
-    """Simulate a rig session and run every stage on it; re-running resumes."""
+    """Simulate a rig session and run every stage on it; re-running resumes.
+
+    \b
+    Example:
+      dcdp demo --out demo_out
+    """
     from ..demo import DemoConfig, format_summary, run_demo
 
     cfg = DemoConfig(size=size, calib_views=calib_views, scene_pairs=pairs, seed=seed, workers=workers, train_epochs=train_epochs,

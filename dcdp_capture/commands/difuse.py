@@ -65,7 +65,13 @@ def _model_choices() -> list[str]:
 @json_option
 def train(data, out_dir, model, stage, cmtl, stage_checkpoint, init_dp, init_rgb, rgb_data, size, epochs, batch_size, lr, seed, lam,
           lam_delay, alignment, trim, confidence_weight, rgb_pretrained, workers, device, dry_run, as_json) -> None:
-    """Train a depth network on RGB-DP-D shards (one model, one CmTL stage, or all three)."""
+    """Train a depth network on RGB-DP-D shards (one model, one CmTL stage, or all three).
+
+    \b
+    Example:
+      dcdp train --data s1/out/shards --out runs/dp --model dp --epochs 3
+      dcdp train --data s1/out/shards --out runs/cmtl --cmtl
+    """
     from ..difuse.model import describe_model
 
     model = _resolve_model(model, stage, cmtl, init_dp, init_rgb)
@@ -132,7 +138,12 @@ def _resolve_model(model: str | None, stage: str | None, cmtl: bool, init_dp, in
 @device_option()
 @json_option
 def eval_(checkpoints, data, out_dir, protocol, device, as_json) -> None:
-    """1-SRCC, AIWE(1), AIWE(2) (the Google dual-pixel definitions) on shards."""
+    """1-SRCC, AIWE(1), AIWE(2) (the Google dual-pixel definitions) on shards.
+
+    \b
+    Example:
+      dcdp eval --checkpoint runs/dp/best.pt --data s2/out/shards --out runs/dp/eval
+    """
     from ..difuse.evaluation import evaluate, metrics_table
 
     results = []
@@ -159,8 +170,14 @@ def eval_(checkpoints, data, out_dir, protocol, device, as_json) -> None:
 @click.option("--white-level", type=float, help="DP white level (default: the training shards').")
 @device_option()
 def predict(checkpoint, rgb, dp_left, dp_right, out, black_level, white_level, device) -> None:
-    """Relative inverse depth for one RGB image and its DP views (all on one grid)."""
+    """Relative inverse depth for one RGB image and its DP views (all on one grid).
+
+    \b
+    Example:
+      dcdp predict --checkpoint runs/dp/best.pt rgb.png dp_left.png dp_right.png --out d.png
+    """
     from ..difuse.evaluation import predict_files
 
     pred = predict_files(checkpoint, rgb, dp_left, dp_right, out, device, black_level, white_level)
-    click.echo(f"wrote {out} ({pred.shape[1]}x{pred.shape[0]})", err=True)
+    bar = " with a colour bar at the right" if out.suffix.lower() == ".png" else ""
+    click.echo(f"wrote {out} ({pred.shape[1]}x{pred.shape[0]}{bar})", err=True)

@@ -41,7 +41,12 @@ from .options import SessionType, device_option, emit_json, force_option, json_o
 @json_option
 def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scale, row_align, flip_check, device, iters,
               png, conf_path, force, as_json):
-    """Dense disparity of the rectified pair LEFT RIGHT (left is the reference), as build-gt computes it."""
+    """Dense disparity of the rectified pair LEFT RIGHT (left is the reference), as build-gt computes it.
+
+    \b
+    Example:
+      dcdp disparity L.png R.png --out d.npy --mask m.npy --session s1
+    """
     import dataclasses
 
     import numpy as np

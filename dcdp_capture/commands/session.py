@@ -26,7 +26,13 @@ def session() -> None:
     help="A TOML file merged over the sessions root's rig.toml and board.toml.",
 )
 def new(name: str, config_file: Path | None) -> None:
-    """Create session NAME (a path, or a name under the sessions root)."""
+    """Create session NAME (a path, or a name under the sessions root).
+
+    \b
+    Example:
+      dcdp session new s1            # ./calib_sessions/s1 (or $DCDP_SESSIONS/s1)
+      dcdp session new ./bench/s2    # any path
+    """
     created = Session.create(name, config_file=config_file)
     click.echo(str(created.root))
 
@@ -55,7 +61,12 @@ def init(folder: Path | None) -> None:
 @session_argument
 @json_option
 def show(session: Session, as_json: bool) -> None:
-    """Counts per folder, missing sides, stages done, flagged pairs, outputs; checks session.toml."""
+    """Counts per folder, missing sides, stages done, flagged pairs, outputs; checks session.toml.
+
+    \b
+    Example:
+      dcdp session show s1 --json
+    """
     summary = session_summary(session)
     try:
         session.config  # every stage reads it: a bad key shows here, not in the middle of build-gt

@@ -22,7 +22,12 @@ def shards() -> None:
 @shard_paths
 @json_option
 def verify(paths: tuple[Path, ...], as_json: bool) -> None:
-    """Schema, shapes, NaNs and empty masks; exit 1 if any shard has a problem."""
+    """Schema, shapes, NaNs and empty masks; exit 1 if any shard has a problem.
+
+    \b
+    Example:
+      dcdp shards verify s1/out/shards
+    """
     from ..shards import verify_shard
 
     report = {str(p): verify_shard(p) for p in paths}

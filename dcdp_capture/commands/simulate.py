@@ -30,6 +30,10 @@ def simulate(session_arg: str, pairs: int, calib_views: int, size: tuple[int, in
     """Make (or complete) SESSION from a virtual two-phone rig, with the exact answer in SESSION/truth/.
 
     SESSION is created if it does not exist. Re-running skips pairs that are already complete.
+
+    \b
+    Example:
+      dcdp simulate ./s1 --pairs 6 --calib-views 20
     """
     import dataclasses
 

@@ -108,6 +108,10 @@ def adapt(session, model, device, threads, force, as_json):
     """Fine-tune a copy of the stereo network on SESSION's own pairs (no ground truth; resumable, cached).
 
     build-gt uses the adapted weights when [gt] adapt is on; settings are in [adapt].
+
+    \b
+    Example:
+      dcdp stereo adapt s1
     """
     import torch
 
