@@ -25,7 +25,7 @@ import torch
 from torch.utils.data import DataLoader, Subset
 
 from ..fsutil import atomic_path, atomic_write_json, atomic_write_text, provenance
-from ..progress import Say
+from ..progress import Say, Steps
 from ..runs import check_continuation
 from ..shards import ShardError
 from ..shards.dataset import ShardDataset
@@ -190,6 +190,8 @@ def train(data: list[Path], out_dir: Path, cfg: TrainConfig, progress: Say | Non
                                                     "model_config": dataclasses.asdict(model.config), "provenance": provenance()})
     say(f"training {cfg.model} ({sum(p.numel() for p in model.parameters()):,} parameters) on {len(train_idx)} samples, "
         f"validating on {len(val_idx)}, {cfg.epochs} epochs of {len(train_loader)} steps")
+    # each epoch's line ends with the time so far and an ETA; a bar only where this process reports
+    epochs = Steps(max(cfg.epochs - start_epoch, 0), "epochs", say, bar=None if progress and ctx.is_main else False)
     for epoch in range(start_epoch, cfg.epochs):
         full.set_epoch(epoch)
         sampler.set_epoch(epoch)
@@ -218,8 +220,9 @@ def train(data: list[Path], out_dir: Path, cfg: TrainConfig, progress: Say | Non
         row = ddp.broadcast(row, ctx)
         rows.append(row)
         best = min(best, _score(row))
-        say(f"  epoch {epoch + 1}/{cfg.epochs}: train loss {row['train_loss']:.4f}, val loss {row['val_loss']:.4f}, "
-            f"val 1-SRCC {row.get('val_one_minus_srcc', math.nan):.4f} ({row['seconds']:.1f} s)")
+        epochs.done(f"  epoch {epoch + 1}/{cfg.epochs}: train loss {row['train_loss']:.4f}, val loss {row['val_loss']:.4f}, "
+                    f"val 1-SRCC {row.get('val_one_minus_srcc', math.nan):.4f}")
+    epochs.close()
     return {"run": str(out_dir), "epochs_done": len(rows), "last": rows[-1] if rows else None,
             "best_checkpoint": str(out_dir / "best.pt"), "last_checkpoint": str(last),
             "train_samples": len(train_idx), "val_samples": len(val_idx)}
