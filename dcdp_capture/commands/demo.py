@@ -38,4 +38,4 @@ def demo(out_dir: Path, size: tuple[int, int], calib_views: int, pairs: int, see
         emit_json(summary)
     else:
         click.echo(format_summary(summary))
-        click.echo(f"summary: {out_dir / 'demo_summary.json'}")
+        click.echo(f"summary: {(out_dir / 'demo_summary.json').resolve()}")

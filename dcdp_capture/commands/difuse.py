@@ -103,7 +103,7 @@ def train(data, out_dir, model, stage, cmtl, stage_checkpoint, init_dp, init_rgb
     else:
         last = result["last"] or {}
         click.echo(f"{result['run']}: {result['epochs_done']} epochs; val 1-SRCC {last.get('val_one_minus_srcc', float('nan')):.4f}; "
-                   f"best checkpoint {result['best_checkpoint']}")
+                   f"best checkpoint {Path(result['best_checkpoint']).resolve()}")
 
 
 def _resolve_model(model: str | None, stage: str | None, cmtl: bool, init_dp, init_rgb) -> str:
@@ -180,4 +180,4 @@ def predict(checkpoint, rgb, dp_left, dp_right, out, black_level, white_level, d
 
     pred = predict_files(checkpoint, rgb, dp_left, dp_right, out, device, black_level, white_level)
     bar = " with a colour bar at the right" if out.suffix.lower() == ".png" else ""
-    click.echo(f"wrote {out} ({pred.shape[1]}x{pred.shape[0]}{bar})", err=True)
+    click.echo(f"wrote {out.resolve()} ({pred.shape[1]}x{pred.shape[0]}{bar})", err=True)

@@ -109,7 +109,7 @@ def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scal
     if as_json:
         emit_json(info)
     else:
-        click.echo(str(out))
+        click.echo(str(Path(out).resolve()))
 
 
 def _valid_npy(path: Path) -> bool:

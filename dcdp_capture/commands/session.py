@@ -34,7 +34,7 @@ def new(name: str, config_file: Path | None) -> None:
       dcdp session new ./bench/s2    # any path
     """
     created = Session.create(name, config_file=config_file)
-    click.echo(str(created.root))
+    click.echo(str(created.root.resolve()))  # absolute: it pastes into the next command from any folder
 
 
 @click.command("init")

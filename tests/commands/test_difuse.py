@@ -78,3 +78,16 @@ def test_data_takes_a_folder_of_shards(run_cli, tmp_path):
     (tmp_path / "empty").mkdir()
     result = run_cli("eval", "--checkpoint", tmp_path / "run" / "last.pt", "--data", tmp_path / "empty")
     assert result.exit_code == 2 and "a folder without shard files" in result.output
+
+
+def test_the_checkpoint_train_prints_pastes_into_eval_from_another_folder(run_cli, tmp_path, monkeypatch):
+    shard = write_shard(tmp_path / "a.h5", "s1", 4, kind="dpd")
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    out = run_cli("train", "--data", shard, "--out", "run", "--model", "dp", "--size", "48x32", "--epochs", "1")
+    assert out.exit_code == 0, out.output
+    printed = out.stdout.rsplit("best checkpoint ", 1)[1].strip()
+    assert printed == str((work / "run" / "best.pt").resolve())
+    monkeypatch.chdir(tmp_path)
+    assert run_cli("eval", "--checkpoint", printed, "--data", shard).exit_code == 0
