@@ -107,7 +107,7 @@ def calibrate_session(session: Session, *, force: bool = False, report: bool = T
                     baseline_mm=doc["baseline_mm"], views_used=len(doc["views_used"]),
                     views_rejected=len(doc["views_rejected"]), swapped=doc["swapped"])
     if report:
-        write_report(session, doc, say, stage="rectify")
+        write_report(session, doc, say)
     return {**doc, "skipped": False}
 
 

@@ -10,6 +10,7 @@ def test_calibrate_writes_outputs_and_skips_when_unchanged(opencv_session, run_c
     s = opencv_session
     r = run_cli("calibrate", s.root, "--json")
     assert r.exit_code == 0, r.output
+    assert f"calibrate: report at {(s.report_dir / 'index.html').resolve()}" in r.stderr  # its own stage's name, a path that pastes
     summary = json.loads(r.stdout)
     assert summary["rms_calib_px"] <= 0.30 and summary["skipped"] is False
     doc = json.loads((s.calibration_path).read_text())
@@ -81,6 +82,7 @@ def test_rectify_measures_and_flags(opencv_session, run_cli):
     p.unlink()
     r = run_cli("rectify", s.root, "--json")
     assert r.exit_code == 0, r.output
+    assert "rectify: report at " in r.stderr and "calibrate: report at" not in r.stderr
     out = json.loads(r.stdout)
     rows = {p["pair_id"]: p for p in out["pairs"]}
     assert len(rows) == 13 and all(p["n_matches"] > 10 for p in rows.values())
