@@ -42,7 +42,7 @@ from dcdp_capture.calib.accuracy import write_true_calibration
 from dcdp_capture.config import BoardConfig, GtConfig, SessionConfig, dump_toml
 from dcdp_capture.fsutil import atomic_write_text
 from dcdp_capture.gt.build import build_session, load_geometry
-from dcdp_capture.gt.pair import build_pair
+from dcdp_capture.gt.pair import build_pair, load_pair
 from dcdp_capture.gt.truth_eval import (
     TruthBackend,
     any_under,
@@ -210,8 +210,8 @@ def bench_accuracy(cache: Path, size, pairs: int, views: int, seed: int, k1: flo
     return out, first
 
 
-def bench_phone_backprojection(cache: Path, pairs: int, seed: int, k1: float) -> dict:
-    """exact vs sign at the phone's 12 MP with the exact disparity (true calibration): the back-projection alone."""
+def phone_session(cache: Path, pairs: int, seed: int, k1: float) -> Session:
+    """A cached simulated 4000x3000 session (the phone's 12 MP) with the simulator's true calibration."""
     from dcdp_capture.sim import SimRigConfig, simulate_session
 
     root = cache / f"phone_4000x3000_p{pairs}_s{seed}"
@@ -224,6 +224,100 @@ def bench_phone_backprojection(cache: Path, pairs: int, seed: int, k1: float) ->
     s = Session(root)
     if not (s.maps_path).exists():
         write_true_calibration(s)
+    return s
+
+
+# build-gt's stages, each the functions whose cumulative time it is (cProfile; the first match per stage)
+PROFILE_STAGES = (
+    ("decode (PNG/JPEG, DP views)", ("gt/pair.py:load_pair",)),
+    ("rectify (remap, full resolution)", ("gt/pair.py:rectify",)),
+    ("row offset (SIFT matches, affine fit)", ("gt/row_align.py:measure_row_offset",)),
+    ("to the stereo scale", ("gt/rectified.py:to_stereo_scale",)),
+    ("network passes (all)", ("stereo/infer.py:predict_tensor",)),
+    ("SGBM", ("stereo/sgbm.py:sgbm_disparity",)),
+    ("confidence and trust mask", ("gt/confidence.py:confident_mask",)),
+    ("disparity back to full size", ("gt/rectified.py:upsample_disparity",)),
+    ("back-projection maps (once per session)", ("gt/backproject.py:original_to_rectified",)),
+    ("back-projection (sampling, depth)", ("gt/backproject.py:sample_disparity", "gt/backproject.py:depth_along_original_axis")),
+    ("onto the DP grid (resampling)", ("gt/resample.py:resample_masked", "gt/resample.py:resample_image")),
+)
+
+
+def bench_profile(cache: Path, seed: int, k1: float, model: str) -> dict:
+    """One 12 MP simulated pair through build-gt's pair stage under cProfile, with [gt] defaults and
+    ``model``; SGBM on the same stereo inputs, timed alone, for the ratio; the shard write timed apart."""
+    import cProfile
+    import pstats
+
+    from dcdp_capture.gt.rectified import stereo_inputs
+    from dcdp_capture.shards.writer import ShardWriter
+    from dcdp_capture.stereo.backends import get_backend
+    from dcdp_capture.stereo.sgbm import sgbm_disparity
+
+    base = phone_session(cache, 2, seed, k1)  # the first pair of the session bench_workers builds
+    session = base.with_config(dataclasses.replace(base.config, gt=GtConfig(stereo_model=model)))  # this code's [gt] defaults
+    gt = session.config.gt
+    pid = session.complete_pairs("scenes")[0]
+    backend = get_backend(model, flip_check=gt.flip_check)
+    geometry = load_geometry(session)
+    profile = cProfile.Profile()
+    t0 = time.perf_counter()
+    profile.enable()
+    result = build_pair(session, pid, geometry, backend, "exact")
+    profile.disable()
+    total = time.perf_counter() - t0
+    stats = pstats.Stats(profile)
+    cum = {}
+    for (path, _line, name), (_cc, _nc, _tt, ct, _callers) in stats.stats.items():
+        key = f"{'/'.join(Path(path).parts[-2:])}:{name}"
+        cum[key] = cum.get(key, 0.0) + ct
+    stages = {label: round(sum(cum.get(k, 0.0) for k in keys), 2) for label, keys in PROFILE_STAGES}
+    stages["other"] = round(total - sum(stages.values()), 2)
+    for label, s in stages.items():
+        say(f"bench: profile {label:<42} {s:7.2f} s  ({100 * s / total:4.1f} %)")
+    # SGBM on the pair as build-gt hands it to a backend (rows aligned, at the stereo scale)
+    pair = load_pair(session, pid, geometry.image_size)
+    rect_l, rect_r = geometry.rectify(pair.left, pair.right)
+    inputs = stereo_inputs(rect_l, rect_r, gt, max_disp_px=geometry.max_disparity_px(gt.min_depth_m))
+    t1 = time.perf_counter()
+    sgbm_disparity(inputs.left, inputs.right, inputs.max_disp, wls=True)
+    sgbm_s = time.perf_counter() - t1
+    with tempfile.TemporaryDirectory() as tmp:
+        t2 = time.perf_counter()
+        h, w = result.sample["mask"].shape
+        dp = session.config.dp
+        attrs = {"source": "bench", "K": result.K_out, "provenance": {}, "dp_axis": dp.axis, "dp_sign": dp.sign,
+                 "dp_black_level": dp.black_level, "dp_white_level": dp.white_level}
+        with ShardWriter(Path(tmp) / "p.h5", "rgbdpd", (h, w), attrs, optional=("disparity", "confidence")) as writer:
+            writer.add(result.sample, pid, {})
+        write_s = time.perf_counter() - t2
+    out = {"model": model, "size": [4000, 3000], "stereo_scale": result.stereo.scale, "total_s": round(total, 2),
+           "stages_s": stages, "shard_write_s": round(write_s, 2), "sgbm_same_inputs_s": round(sgbm_s, 2),
+           "ratio_to_sgbm": round(total / sgbm_s, 1), "torch_threads": __import__("torch").get_num_threads()}
+    say(f"bench: profile total {total:.1f} s for one 12 MP pair ({model}); SGBM+WLS on the same inputs {sgbm_s:.1f} s")
+    return out
+
+
+def bench_workers(cache: Path, seed: int, k1: float, model: str, pairs: int = 2) -> dict:
+    """build-gt on ``pairs`` 12 MP pairs: 1 worker with 1 thread (the default before 2026-12-18), 1
+    worker with the machine's threads (the default now), and one worker per core with 1 thread each."""
+    import os
+
+    session = phone_session(cache, pairs, seed, k1)  # session.toml: this code's [gt] defaults but the backend
+    cores = len(os.sched_getaffinity(0))
+    out = {"cores": cores}
+    for workers, threads in ((1, 1), (1, cores), (cores, 1)):
+        t0 = time.perf_counter()
+        build_session(session, model=model, workers=workers, threads=threads, force=True)
+        key = f"workers_{workers}_threads_{threads}_s_per_pair"
+        out[key] = round((time.perf_counter() - t0) / pairs, 1)
+        say(f"bench: {pairs} 12 MP pairs, {model}, {workers} worker(s) x {threads} thread(s): {out[key]} s per pair")
+    return out
+
+
+def bench_phone_backprojection(cache: Path, pairs: int, seed: int, k1: float) -> dict:
+    """exact vs sign at the phone's 12 MP with the exact disparity (true calibration): the back-projection alone."""
+    s = phone_session(cache, pairs, seed, k1)
     out = {"size": [4000, 3000], "pairs": pairs, "k1": k1}
     for method in ("exact", "sign"):
         out[f"truth_{method}"] = truth_backend_scores(s, method)
@@ -292,12 +386,22 @@ def main() -> int:
     ap.add_argument("--speed-model", default="sgbm,shipped", help="stereo backends for the build-time part, comma-separated")
     ap.add_argument("--speed-only", action="store_true", help="the build-time part alone")
     ap.add_argument("--json", type=Path, help="also write the results here")
+    ap.add_argument("--profile", action="store_true", help="only: one 12 MP pair's stages under cProfile (--profile-model), beside SGBM")
+    ap.add_argument("--profile-model", default="shipped")
+    ap.add_argument("--workers-12mp", type=int, default=0, metavar="N", help="only: build N 12 MP pairs with 1 and with 2 workers")
     args = ap.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     args.cache.mkdir(parents=True, exist_ok=True)
     size = tuple(int(v) for v in args.size.lower().split("x"))
     results = {"machine": f"{platform.node()} ({os.cpu_count()} CPUs)", "when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                "command": "python tools/bench_build_gt.py " + " ".join(sys.argv[1:])}
+    if args.profile or args.workers_12mp:
+        if args.profile:
+            results["profile_12mp"] = bench_profile(args.cache, args.seed, args.k1, args.profile_model)
+        if args.workers_12mp:
+            results["workers_12mp"] = bench_workers(args.cache, args.seed, args.k1, args.profile_model, args.workers_12mp)
+        emit_json(results, args.json)
+        return
     if not args.speed_only:
         results["accuracy"], exact_session = bench_accuracy(args.cache, size, args.pairs, args.views, args.seed, args.k1,
                                                                    args.model.split(","))

@@ -15,9 +15,12 @@ from .options import device_option, emit_json, force_option, json_option, progre
               help="Disparity backend: shipped, fused, sgbm, sgbm-raw, a checkpoint PATH or fused:PATH (overrides [gt] stereo_model).")
 @device_option("torch device for a network backend.")
 @click.option("--workers", default=1, show_default=True, type=click.IntRange(1, 64), help="Processes over pairs.")
+@click.option("--threads", default=None, type=click.IntRange(1, 256),
+              help="torch/OpenCV threads per worker (default: the cores divided among the workers).")
 @force_option
 @json_option
-def build_gt(session: Session, backproject: str | None, model: str | None, device: str, workers: int, force: bool, as_json: bool) -> None:
+def build_gt(session: Session, backproject: str | None, model: str | None, device: str, workers: int, threads: int | None,
+             force: bool, as_json: bool) -> None:
     """Rectify, stereo, back to the original left plane, crop, write out/shards/*.h5.
 
     \b
@@ -28,7 +31,8 @@ def build_gt(session: Session, backproject: str | None, model: str | None, devic
     from ..errors import DcdpError
     from ..gt.build import build_session
 
-    summary = build_session(session, method=backproject, model=model, device=device, workers=workers, force=force, progress=progress)
+    summary = build_session(session, method=backproject, model=model, device=device, workers=workers, threads=threads, force=force,
+                            progress=progress)
     # paths that paste into the next command from any folder (the summary's own are session-relative)
     summary["session_path"] = str(session.root.resolve())
     summary["shard_paths"] = [str((session.root / p).resolve()) for p in summary["shards"]]

@@ -102,17 +102,26 @@ def _save_pair(path: Path, key: str, result: GtSample, meta: dict[str, Any]) -> 
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(root: str, model: str, device: str, backend: Any = None) -> None:
-    """``backend``: one already made in this process (the in-process path), else built here."""
+def _init_worker(root: str, model: str, device: str, backend: Any = None, threads: int = 1) -> None:
+    """``backend``: one already made in this process (the in-process path), else built here;
+    ``threads``: torch's and OpenCV's threads in this process (the cores shared by the workers)."""
+    import cv2
     import torch
 
     from ..stereo.backends import get_backend
 
-    torch.set_num_threads(1)
+    torch.set_num_threads(threads)
+    cv2.setNumThreads(threads)
     session = Session(Path(root))
     if backend is None:
         backend = get_backend(model, device, flip_check=session.config.gt.flip_check)
     _WORKER.update(session=session, geometry=load_geometry(session), backend=backend, identity=backend.identity)
+
+
+def worker_threads(workers: int) -> int:
+    """Threads per worker that fill the machine's cores without oversubscribing them."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, cores // max(workers, 1))
 
 
 def _process(pair_id: str, method: str, key: str) -> dict[str, Any]:
@@ -139,10 +148,15 @@ def build_session(
     model: str | None = None,
     device: str = "cpu",
     workers: int = 1,
+    threads: int | None = None,
     force: bool = False,
     progress: Say | None = None,
 ) -> dict[str, Any]:
-    """Build every scene pair and write the shards; returns a JSON-ready summary."""
+    """Build every scene pair and write the shards; returns a JSON-ready summary.
+
+    ``threads``: per worker (default: the machine's cores shared out, so that one worker uses them
+    all and N workers do not oversubscribe them; docs/build-gt.md has the measurements).
+    """
     say = progress or (lambda _m: None)
     cfg = session.config
     method = method or cfg.gt.backproject
@@ -180,13 +194,16 @@ def build_session(
     failures: dict[str, str] = {}
     with session.update_manifest() as m:
         m.set_stage("build-gt", "running", pairs=len(ids))
+    threads = threads or worker_threads(workers)
     if todo:
         if workers <= 1:
-            _init_worker(str(session.root), spec, device, backend)  # the weights are loaded once
+            _init_worker(str(session.root), spec, device, backend, threads)  # the weights are loaded once
             results = (_process(pid, method, keys[pid]) for pid in todo)
             _collect(results, len(todo), failures, say)
         else:
-            with worker_pool(workers, _init_worker, (str(session.root), spec, device)) as pool:
+            # fresh interpreters: this process may have run torch on several threads already (an
+            # adaptation, an earlier build), and a fork of it would hang in its first parallel call
+            with worker_pool(workers, _init_worker, (str(session.root), spec, device, None, threads), start="spawn") as pool:
                 futures = [pool.submit(_process, pid, method, keys[pid]) for pid in todo]
                 _collect((f.result() for f in as_completed(futures)), len(todo), failures, say)
     built = [pid for pid in ids if pid not in failures]

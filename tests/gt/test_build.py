@@ -134,3 +134,43 @@ def test_row_alignment_rescues_sgbm_on_a_misaligned_rig(tmp_path):
     off = evaluate_shards_against_truth(session, [session.root / p for p in plain["shards"]])
     assert plain["rebuilt_now"] == 2
     assert on["bad2_pct"] < 0.6 * off["bad2_pct"] and on["kept_pct"] > off["kept_pct"]
+
+
+def test_workers_share_the_cores_out_and_one_worker_uses_them_all(monkeypatch, truth_session):
+    import os
+
+    import cv2
+    import torch
+
+    from dcdp_capture.gt import build
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda _pid: {0, 1, 2, 3})
+    assert [build.worker_threads(w) for w in (1, 2, 3, 4, 8)] == [4, 2, 1, 1, 1]
+    before = torch.get_num_threads(), cv2.getNumThreads()
+    try:
+        build._init_worker(str(truth_session.root), "sgbm", "cpu", threads=3)  # what a worker (or the in-process path) runs first
+        assert torch.get_num_threads() == 3 and cv2.getNumThreads() == 3
+    finally:
+        torch.set_num_threads(before[0])
+        cv2.setNumThreads(before[1])
+
+
+def test_workers_start_clean_after_the_parent_ran_torch_on_several_threads(truth_session):
+    """A forked child of a process whose thread pools exist (torch's OpenMP, OpenCV's) can hang in
+    its first parallel call; the build's workers are spawned, so a build with 2 workers after
+    2-thread work in the parent finishes."""
+    import subprocess
+    import sys
+
+    script = (
+        "import cv2, numpy as np, torch\n"
+        "torch.set_num_threads(2); (torch.randn(512, 512) @ torch.randn(512, 512)).sum()  # OpenMP threads now exist\n"
+        "cv2.setNumThreads(2); cv2.GaussianBlur(np.random.rand(2000, 2000).astype(np.float32), (0, 0), 3)  # and OpenCV's\n"
+        "from dcdp_capture.session import Session\n"
+        "from dcdp_capture.gt.build import build_session\n"
+        f"s = build_session(Session({str(truth_session.root)!r}), model='sgbm', workers=2, force=True)\n"
+        "print('built', s['built'])\n"
+    )
+    env = {**__import__("os").environ, "OMP_NUM_THREADS": "2"}
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=240, env=env)
+    assert done.returncode == 0 and "built 2" in done.stdout, done.stderr[-2000:]
