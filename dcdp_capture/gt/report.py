@@ -95,7 +95,7 @@ def write_build_report(session: Session, ids: list[str], summary: dict[str, Any]
 <p>Stereo backend <b>{html.escape(summary['stereo_model'])}</b>, back-projection <b>{summary['backproject']}</b>,
 {summary['built']} of {summary['pairs']} pairs built; shards: {', '.join(html.escape(s) for s in summary['shards'])}.</p>
 <p>Trusted pixels: <b>{share}</b> on average{f", least in pair {ids[low]} ({100 * kept[low]:.1f} %)" if low is not None else ""}
-(pixels outside the trust mask are grey in the depth panel; their depth is not in the shards' mask).</p>
+(untrusted pixels are grey in the depth panel and 0 in the shards' mask).</p>
 <h2>Cost of the paper's sign approximation</h2>
 <p>Distance between the rectified point the <i>sign</i> method finds for an original pixel and the exact one
 (over the whole image): median {err['median_px']:.3f} px, 95th percentile {err['p95_px']:.3f} px, max {err['max_px']:.3f} px.
