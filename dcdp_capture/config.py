@@ -160,6 +160,7 @@ class TriggerConfig:
     )
     relay_vid: int = _opt(0x16C0, "USB vendor id of the relay board (dcttech USBRelay: 5824 = 0x16c0)", min=0, max=0xFFFF)
     relay_pid: int = _opt(0x05DF, "USB product id of the relay board (dcttech USBRelay: 1503 = 0x05df)", min=0, max=0xFFFF)
+    relay_serial: str = _opt("", "the relay board's 5-character serial, to pick one of several (dcdp capture --check shows it); empty: the only one")
     relay_channel: int = _opt(1, "relay (1-based) wired to both phones' shutter lines", min=1, max=8)
     pulse_ms: int = _opt(200, "how long the relay holds the shutter line closed", min=10, max=5000)
     timeout_s: float = _opt(10.0, "longest wait for each phone's photo after a trigger", min_excl=0.0)

@@ -60,7 +60,7 @@ def build_rig(
         uses_adb = phones.source == "adb" or trigger_kind == "adb" or (serials["left"] and serials["right"])
         adb = Adb(phones.adb) if uses_adb else None
         if trigger_kind == "usb":
-            trigger = UsbRelayTrigger(trig.relay_channel, trig.pulse_ms, trig.relay_vid, trig.relay_pid, backend)
+            trigger = UsbRelayTrigger(trig.relay_channel, trig.pulse_ms, trig.relay_vid, trig.relay_pid, backend, serial=trig.relay_serial)
             trigger.timeout_s = trig.timeout_s
         elif trigger_kind == "adb":
             assert adb is not None

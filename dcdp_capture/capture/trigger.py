@@ -63,14 +63,16 @@ class UsbRelayTrigger(Trigger):
     name = "usb"
 
     def __init__(
-        self, channel: int = 1, pulse_ms: int = 200, vid: int = DCTTECH_VID, pid: int = DCTTECH_PID, backend: Any = None
+        self, channel: int = 1, pulse_ms: int = 200, vid: int = DCTTECH_VID, pid: int = DCTTECH_PID, backend: Any = None,
+        serial: str = "",
     ):
         self.channel, self.pulse_ms, self.vid, self.pid, self.backend = channel, pulse_ms, vid, pid, backend
+        self.serial = serial
         self.relay: UsbRelay | None = None
 
     def open(self) -> None:
         if self.relay is None:
-            self.relay = UsbRelay.open(self.vid, self.pid, self.backend)
+            self.relay = UsbRelay.open(self.vid, self.pid, self.backend, serial=self.serial)
             info = self.relay.info()
             if info.relays and self.channel > info.relays:
                 raise DeviceError(

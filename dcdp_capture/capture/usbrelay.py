@@ -14,6 +14,10 @@ do on top of hidraw):
 On Linux the kernel's ``usbhid`` driver owns the interface, so it is detached first (pyusb
 claims interface 0 for class requests). The relay count comes from the product string
 ("USBRelay2" = 2 relays).
+
+16c0:05df is V-USB's shared id (any hobby V-USB device may carry it), so a device with it counts as
+a relay board only when its product string says "USBRelay" (one that refuses string requests is
+taken at its word); with several boards, ``serial`` (``[trigger] relay_serial``) picks one.
 """
 
 from __future__ import annotations
@@ -62,7 +66,27 @@ class RelayInfo:
         }
 
 
-def _absent(vid: int, pid: int) -> DeviceError:
+def _product(device: Any) -> str:
+    """The device's product string, "" where it refuses string requests."""
+    try:
+        return usb.util.get_string(device, device.iProduct) or ""
+    except (usb.core.USBError, ValueError, NotImplementedError):
+        return ""
+
+
+def _is_relay_board(device: Any, vid: int, pid: int) -> bool:
+    if (vid, pid) != (DCTTECH_VID, DCTTECH_PID):
+        return True  # an id the user configured: taken as given
+    product = _product(device)
+    return not product or product.startswith("USBRelay")  # V-USB's shared id: only what says so
+
+
+def _absent(vid: int, pid: int, others: list[str] = ()) -> DeviceError:
+    if others:  # V-USB's shared id: something else answered to it
+        return DeviceError(
+            f"no USB relay board {vidpid(vid, pid)} found; {len(others)} other device(s) use that id "
+            f"({', '.join(others)}), none says \"USBRelay\" in its product string: plug the relay board in."
+        )
     return DeviceError(
         f"no USB relay board {vidpid(vid, pid)} found: check that it is plugged in (`lsusb` should list "
         f"{vidpid(vid, pid)}), that [trigger] relay_vid/relay_pid match it, and that the udev rule of "
@@ -92,9 +116,10 @@ class UsbRelay:
         self.vid, self.pid = vid, pid
 
     @classmethod
-    def open(cls, vid: int = DCTTECH_VID, pid: int = DCTTECH_PID, backend: Any = None) -> "UsbRelay":
+    def open(cls, vid: int = DCTTECH_VID, pid: int = DCTTECH_PID, backend: Any = None, serial: str = "") -> "UsbRelay":
+        """The relay board with this VID:PID (and ``serial``, when several are plugged in)."""
         try:
-            device = usb.core.find(idVendor=vid, idProduct=pid, backend=backend)
+            devices = list(usb.core.find(find_all=True, idVendor=vid, idProduct=pid, backend=backend))
         except usb.core.NoBackendError:
             raise DeviceError(
                 "pyusb found no libusb backend, so the USB relay cannot be reached: install libusb-1.0 "
@@ -102,11 +127,22 @@ class UsbRelay:
             ) from None
         except usb.core.USBError as exc:
             raise _usb_error("looking for it", vid, pid, exc) from None
-        if device is None:
-            raise _absent(vid, pid)
-        relay = cls(device, vid, pid)
-        relay._detach_kernel_driver()
-        return relay
+        boards = [d for d in devices if _is_relay_board(d, vid, pid)]
+        if not boards:
+            raise _absent(vid, pid, others=[_product(d) or "?" for d in devices])
+        relays = [cls(d, vid, pid) for d in boards]
+        for relay in relays:
+            relay._detach_kernel_driver()
+        if serial:
+            chosen = [r for r in relays if r.serial() == serial]
+            if not chosen:
+                raise DeviceError(f"no USB relay board {vidpid(vid, pid)} with serial {serial!r} (found: "
+                                  f"{', '.join(repr(r.serial()) for r in relays)}); check [trigger] relay_serial.")
+            return chosen[0]
+        if len(relays) > 1:
+            raise DeviceError(f"{len(relays)} USB relay boards {vidpid(vid, pid)} are plugged in (serials "
+                              f"{', '.join(repr(r.serial()) for r in relays)}); set [trigger] relay_serial to the one wired to the phones.")
+        return relays[0]
 
     def _detach_kernel_driver(self) -> None:
         # usbhid binds the board on Linux; without detaching, claiming interface 0 fails (EBUSY)
@@ -143,6 +179,10 @@ class UsbRelay:
             )
         return bytes(data)
 
+    def serial(self) -> str:
+        """The board's 5-character serial (GET_REPORT bytes 0..4)."""
+        return self.read_report()[:5].decode("ascii", errors="replace").rstrip("\x00")
+
     def state(self) -> int:
         """Bit mask of closed relays (bit n-1 = relay n)."""
         return self.read_report()[7]
@@ -155,10 +195,7 @@ class UsbRelay:
 
     def info(self) -> RelayInfo:
         report = self.read_report()
-        try:
-            product = usb.util.get_string(self.device, self.device.iProduct) or ""
-        except (usb.core.USBError, ValueError, NotImplementedError):
-            product = ""  # some boards refuse string requests; the count then stays unknown
+        product = _product(self.device)  # "" where the board refuses string requests: the count stays unknown
         digits = "".join(c for c in product if c.isdigit())
         serial = report[:5].decode("ascii", errors="replace").rstrip("\x00")
         return RelayInfo(self.vid, self.pid, product, serial, int(digits) if digits else 0, report[7])

@@ -87,3 +87,26 @@ def test_check_reports_the_board():
     trig = UsbRelayTrigger(backend=SimRelayBackend(SimRelayBoard(serial="XY9")))
     data = trig.check()
     assert data["relay"]["vid_pid"] == "16c0:05df" and data["relay"]["serial"] == "XY9"
+
+
+def test_another_v_usb_device_on_the_shared_id_is_not_taken_for_the_relay():
+    programmer = SimRelayBoard(serial="PRG01", product_string="USBasp")  # enumerated first, same 16c0:05df
+    board = SimRelayBoard(serial="RLY01")
+    relay = UsbRelay.open(backend=SimRelayBackend(programmer, board))
+    relay.set(1, True)
+    assert board.is_closed(1) and not programmer.log  # nothing was written to the other device
+    with pytest.raises(DeviceError, match=r"1 other device\(s\) use that id \(USBasp\), none says \"USBRelay\""):
+        UsbRelay.open(backend=SimRelayBackend(SimRelayBoard(product_string="USBasp")))
+
+
+def test_the_serial_picks_one_of_several_boards_and_without_it_they_are_named():
+    a, b = SimRelayBoard(serial="AAAAA"), SimRelayBoard(serial="BBBBB")
+    backend = SimRelayBackend(a, b)
+    with pytest.raises(DeviceError, match=r"2 USB relay boards 16c0:05df are plugged in \(serials 'AAAAA', 'BBBBB'\); set \[trigger\] relay_serial"):
+        UsbRelay.open(backend=backend)
+    trig = UsbRelayTrigger(channel=2, pulse_ms=10, backend=backend, serial="BBBBB")
+    trig.open()
+    trig.relay.set(2, True)
+    assert b.is_closed(2) and not a.is_closed(2) and not any(r[0] == 0xFF for r in a.log)
+    with pytest.raises(DeviceError, match=r"no USB relay board 16c0:05df with serial 'CCCCC' \(found: 'AAAAA', 'BBBBB'\)"):
+        UsbRelay.open(backend=SimRelayBackend(SimRelayBoard(serial="AAAAA"), SimRelayBoard(serial="BBBBB")), serial="CCCCC")

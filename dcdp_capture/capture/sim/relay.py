@@ -83,10 +83,11 @@ class SimRelayBoard:
     log: list[bytes] = field(default_factory=list)  # every SET_REPORT received
     wiring: dict[int, list[Callable[[int, int], None]]] = field(default_factory=dict)
     claimed: bool = False
+    product_string: str | None = None  # another V-USB device on the shared id (e.g. "USBasp"); None: "USBRelayN"
 
     @property
     def product(self) -> str:
-        return f"USBRelay{self.relays}"
+        return self.product_string if self.product_string is not None else f"USBRelay{self.relays}"
 
     def wire(self, relay: int, on_close: Callable[[int, int], None]) -> None:
         """``on_close(relay, t_ns)`` runs when the relay closes (``t_ns``: host time of the close)."""
