@@ -53,7 +53,8 @@ class FusedBackend:
 
         d_net, c_net = self.network.disparity(left, right, max_disp)
         d_sgbm, answered = proxy_labels(left, right, max_disp)
-        sgbm_wins = census_cost(left, right, d_sgbm) < census_cost(left, right, d_net)
+        cost_sgbm, cost_net = census_costs(left, right, d_sgbm, d_net)
+        sgbm_wins = cost_sgbm < cost_net
         return fuse(d_net, c_net, d_sgbm, answered, sgbm_wins, self.agree_px, self.lr_sigma_px)
 
 
@@ -89,13 +90,17 @@ def census_transform(gray: np.ndarray, radius: int = CENSUS_RADIUS) -> np.ndarra
     return code
 
 
-def census_cost(left: np.ndarray, right: np.ndarray, disp: np.ndarray, window_px: int = COST_WINDOW_PX) -> np.ndarray:
-    """How badly ``disp`` matches the pair: the Hamming distance between the left view's census codes
-    and those of the right view warped by it (x_right = x_left - d), averaged over a ``window_px``
-    box. (H, W) float32, lower = better."""
+def census_costs(left: np.ndarray, right: np.ndarray, *disps: np.ndarray, window_px: int = COST_WINDOW_PX) -> list[np.ndarray]:
+    """How badly each disparity map matches the pair: the Hamming distance between the left view's
+    census codes and those of the right view warped by it (x_right = x_left - d), averaged over a
+    ``window_px`` box. One (H, W) float32 per map, lower = better (the left codes computed once)."""
     gl, gr = ((cv2.cvtColor(v, cv2.COLOR_RGB2GRAY) if v.ndim == 3 else v).astype(np.float32) for v in (left, right))
     h, w = gl.shape
     xx, yy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-    warped = cv2.remap(gr, xx - disp.astype(np.float32), yy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    hamming = np.bitwise_count(census_transform(gl) ^ census_transform(warped)).astype(np.float32)
-    return cv2.boxFilter(hamming, -1, (window_px, window_px), borderType=cv2.BORDER_REFLECT)
+    codes = census_transform(gl)
+    out = []
+    for disp in disps:
+        warped = cv2.remap(gr, xx - disp.astype(np.float32), yy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        hamming = np.bitwise_count(codes ^ census_transform(warped)).astype(np.float32)
+        out.append(cv2.boxFilter(hamming, -1, (window_px, window_px), borderType=cv2.BORDER_REFLECT))
+    return out

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dcdp_capture.stereo.backends import get_backend
-from dcdp_capture.stereo.fused import FusedBackend, census_cost, census_transform, fuse
+from dcdp_capture.stereo.fused import FusedBackend, census_costs, census_transform, fuse
 
 
 def test_the_rule_takes_from_each_method_what_it_is_trusted_for():
@@ -44,7 +44,7 @@ def test_the_census_cost_prefers_the_true_disparity():
 
     p = render_pair(3, "planes", (160, 120), supersample=1)
     wrong = p.disp + 6.0
-    true_cost, wrong_cost = census_cost(p.left, p.right, p.disp), census_cost(p.left, p.right, wrong)
+    true_cost, wrong_cost = census_costs(p.left, p.right, p.disp, wrong)
     assert true_cost.shape == (120, 160) and true_cost.dtype == np.float32
     inside = p.nonocc & (np.arange(160)[None, :] > 40)  # both candidates land inside the right view
     assert (true_cost < wrong_cost)[inside].mean() > 0.9
