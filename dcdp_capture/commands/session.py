@@ -79,7 +79,7 @@ def show(session: Session, as_json: bool) -> None:
     else:
         _print_summary(session, summary)
     if config_error:
-        raise click.ClickException(config_error)
+        raise ConfigError(config_error)  # one sentence, exit 2, as every config error
 
 
 def _print_summary(session: Session, summary: dict) -> None:

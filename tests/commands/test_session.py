@@ -74,7 +74,7 @@ def test_show_checks_session_toml_and_still_shows_the_rest(run_cli, sessions_roo
     text = s.config_path.read_text()
     s.config_path.write_text(text.replace("crop_px = 40", "crop_px = -3"))
     shown = run_cli("session", "show", "bad")
-    assert shown.exit_code != 0 and "calib/left" in shown.stdout and "invalid" in shown.stdout
+    assert shown.exit_code == 2 and "calib/left" in shown.stdout and "invalid" in shown.stdout
     assert "[gt] crop_px" in shown.output and "Traceback" not in shown.output
     data = json.loads(run_cli("session", "show", "bad", "--json").stdout)
     assert "crop_px" in data["config_error"]
