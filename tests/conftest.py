@@ -155,3 +155,22 @@ def browser(chromium) -> Iterator[object]:
     finally:
         driver.quit()
         shutil.rmtree(profile, ignore_errors=True)
+
+
+SCREENSHOT_ENV = "DCDP_SCREENSHOT_DIR"  # set it to write the docs' screenshots (docs/img/report_*.png)
+
+
+def page_check(browser, index: Path, name: str) -> dict:
+    """Open ``index`` from disk; every <img> decoded; a screenshot of the top of the page when asked."""
+    browser.set_window_size(1280, 900)
+    browser.get(index.resolve().as_uri())
+    info = browser.execute_script(
+        "return {title: document.querySelector('h1').textContent, "
+        "images: Array.from(document.images).map(i => [i.getAttribute('src'), i.complete && i.naturalWidth > 0])};")
+    if os.environ.get(SCREENSHOT_ENV):
+        out = Path(os.environ[SCREENSHOT_ENV])
+        out.mkdir(parents=True, exist_ok=True)
+        height = min(2400, browser.execute_script("return document.body.scrollHeight"))
+        browser.set_window_size(1280, height)
+        browser.save_screenshot(str(out / f"{name}.png"))
+    return info

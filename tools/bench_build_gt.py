@@ -301,10 +301,10 @@ def bench_profile(cache: Path, seed: int, k1: float, model: str) -> dict:
 def bench_workers(cache: Path, seed: int, k1: float, model: str, pairs: int = 2) -> dict:
     """build-gt on ``pairs`` 12 MP pairs: 1 worker with 1 thread (the default before 2026-12-18), 1
     worker with the machine's threads (the default now), and one worker per core with 1 thread each."""
-    import os
+    from dcdp_capture.gt.build import worker_threads
 
     session = phone_session(cache, pairs, seed, k1)  # session.toml: this code's [gt] defaults but the backend
-    cores = len(os.sched_getaffinity(0))
+    cores = worker_threads(1)
     out = {"cores": cores}
     for workers, threads in ((1, 1), (1, cores), (cores, 1)):
         t0 = time.perf_counter()

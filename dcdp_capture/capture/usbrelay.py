@@ -74,6 +74,10 @@ def _product(device: Any) -> str:
         return ""
 
 
+def _serial_of(report: bytes) -> str:
+    return report[:5].decode("ascii", errors="replace").rstrip("\x00")
+
+
 def _is_relay_board(device: Any, vid: int, pid: int) -> bool:
     if (vid, pid) != (DCTTECH_VID, DCTTECH_PID):
         return True  # an id the user configured: taken as given
@@ -133,16 +137,16 @@ class UsbRelay:
         relays = [cls(d, vid, pid) for d in boards]
         for relay in relays:
             relay._detach_kernel_driver()
-        if serial:
-            chosen = [r for r in relays if r.serial() == serial]
-            if not chosen:
-                raise DeviceError(f"no USB relay board {vidpid(vid, pid)} with serial {serial!r} (found: "
-                                  f"{', '.join(repr(r.serial()) for r in relays)}); check [trigger] relay_serial.")
-            return chosen[0]
-        if len(relays) > 1:
-            raise DeviceError(f"{len(relays)} USB relay boards {vidpid(vid, pid)} are plugged in (serials "
-                              f"{', '.join(repr(r.serial()) for r in relays)}); set [trigger] relay_serial to the one wired to the phones.")
-        return relays[0]
+        if len(relays) == 1 and not serial:
+            return relays[0]
+        serials = [r.serial() for r in relays]
+        found = ", ".join(repr(s) for s in serials)
+        if not serial:
+            raise DeviceError(f"{len(relays)} USB relay boards {vidpid(vid, pid)} are plugged in (serials {found}); "
+                              "set [trigger] relay_serial to the one wired to the phones.")
+        if serial not in serials:
+            raise DeviceError(f"no USB relay board {vidpid(vid, pid)} with serial {serial!r} (found: {found}); check [trigger] relay_serial.")
+        return relays[serials.index(serial)]
 
     def _detach_kernel_driver(self) -> None:
         # usbhid binds the board on Linux; without detaching, claiming interface 0 fails (EBUSY)
@@ -181,7 +185,7 @@ class UsbRelay:
 
     def serial(self) -> str:
         """The board's 5-character serial (GET_REPORT bytes 0..4)."""
-        return self.read_report()[:5].decode("ascii", errors="replace").rstrip("\x00")
+        return _serial_of(self.read_report())
 
     def state(self) -> int:
         """Bit mask of closed relays (bit n-1 = relay n)."""
@@ -197,8 +201,7 @@ class UsbRelay:
         report = self.read_report()
         product = _product(self.device)  # "" where the board refuses string requests: the count stays unknown
         digits = "".join(c for c in product if c.isdigit())
-        serial = report[:5].decode("ascii", errors="replace").rstrip("\x00")
-        return RelayInfo(self.vid, self.pid, product, serial, int(digits) if digits else 0, report[7])
+        return RelayInfo(self.vid, self.pid, product, _serial_of(report), int(digits) if digits else 0, report[7])
 
     def close(self) -> None:
         try:

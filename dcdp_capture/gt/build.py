@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ..calib.calibration import StereoCalibration
 from ..calib.session_stage import load_calibration
 from ..config import differs_from_defaults
 from ..errors import DcdpError, SessionError
@@ -209,7 +210,7 @@ def build_session(
     built = [pid for pid in ids if pid not in failures]
     stereo = {"stereo_model": model, "stereo_identity": identity,
               "stereo_adapted": session.rel(adapted.path) if adapted else ""}
-    shards = write_shards(session, built, keys, method, stereo, say, force=force)
+    shards = write_shards(session, calib, built, keys, method, stereo, say, force=force)
     summary = {
         "pairs": len(ids),
         "built": len(built),
@@ -249,11 +250,9 @@ def _collect(results, total: int, failures: dict[str, str], say: Say) -> None:
                 steps.done(f"  [{n}/{total}] pair {res['pair_id']}: {100 * res['valid_fraction']:.1f}% of pixels with ground truth{aligned}")
 
 
-def _shard_attrs(session: Session, first: Path, method: str, stereo: dict[str, str], pair_keys: dict[str, str]) -> dict[str, Any]:
+def _shard_attrs(session: Session, calib: StereoCalibration, K_out: np.ndarray, method: str, stereo: dict[str, str],
+                 pair_keys: dict[str, str]) -> dict[str, Any]:
     cfg = session.config
-    calib = load_calibration(session)
-    with np.load(first) as data:
-        K_out = data["K_out"]
     return {
         "source": "dcdp build-gt",
         "session": session.name,
@@ -273,8 +272,8 @@ def _shard_attrs(session: Session, first: Path, method: str, stereo: dict[str, s
     }
 
 
-def write_shards(session: Session, ids: list[str], keys: dict[str, str], method: str, stereo: dict[str, str], say: Say,
-                 force: bool = False) -> list[Path]:
+def write_shards(session: Session, calib: StereoCalibration, ids: list[str], keys: dict[str, str], method: str,
+                 stereo: dict[str, str], say: Say, force: bool = False) -> list[Path]:
     """Group built pairs into shards of ``[shards] samples_per_shard``; a shard whose pairs' keys are
     unchanged and whose contents still match their checksums is kept (``force``: every one rewritten)."""
     per = session.config.shards.samples_per_shard
@@ -285,10 +284,9 @@ def write_shards(session: Session, ids: list[str], keys: dict[str, str], method:
     for path, group in zip(paths, groups):
         if path.exists() and not force and _reusable(session, path, {pid: keys[pid] for pid in group}, say):
             continue
-        first = _pair_path(session, group[0])
-        attrs = _shard_attrs(session, first, method, stereo, {pid: keys[pid] for pid in group})
-        with np.load(first) as data:
-            h, w = data["sample_mask"].shape
+        with np.load(_pair_path(session, group[0])) as data:
+            K_out, (h, w) = data["K_out"], data["sample_mask"].shape
+        attrs = _shard_attrs(session, calib, K_out, method, stereo, {pid: keys[pid] for pid in group})
         with ShardWriter(path, "rgbdpd", (h, w), attrs, optional=("disparity", "confidence")) as writer:
             for pid in group:
                 with np.load(_pair_path(session, pid)) as data:

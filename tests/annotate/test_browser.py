@@ -20,6 +20,8 @@ import pytest
 from dcdp_capture.gt.build import build_session
 from dcdp_capture.imageio import read_image
 
+from ..conftest import SCREENSHOT_ENV  # set it to write the docs' screenshot (docs/img/annotate.png)
+
 SIZE = (320, 240)  # the built20 fixture's left images
 
 pytest.importorskip("selenium")
@@ -28,8 +30,6 @@ from selenium.webdriver.common.actions import interaction  # noqa: E402
 from selenium.webdriver.common.actions.action_builder import ActionBuilder  # noqa: E402
 from selenium.webdriver.common.actions.pointer_input import PointerInput  # noqa: E402
 from selenium.webdriver.support.ui import WebDriverWait  # noqa: E402
-
-SCREENSHOT_ENV = "DCDP_SCREENSHOT_DIR"  # set it to write the docs' screenshot (docs/img/annotate.png)
 
 
 def _wait(driver, script: str, expected, timeout: float = 20.0):

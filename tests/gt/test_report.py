@@ -6,7 +6,7 @@ import numpy as np
 
 from dcdp_capture.gt.report import dp_shift_px
 
-from ..calib.test_report import page_check
+from ..conftest import page_check
 
 
 def _shifted(img: np.ndarray, dx: float, dy: float) -> np.ndarray:
