@@ -38,17 +38,13 @@ def demo_session_config(cfg: DemoConfig) -> SessionConfig:
     return SessionConfig(board=BoardConfig(cols=9, rows=6, square_mm=25.0), gt=GtConfig(stereo_model=cfg.stereo_model))
 
 
-def simulated_session(root: Path, rig: Any, pairs: int, views: int, gt: GtConfig = GtConfig(), workers: int = 2,
-                      progress: Say | None = None) -> Session:
-    """A simulated session rendered straight into ``root`` (no capture step: ``dcdp simulate``) and
-    calibrated with the real calibrate stage; reused as it is when ``root`` already holds ``pairs``
-    scene pairs and ``views`` calibration views (the benchmarks' cache; a half-made one is redone).
-
-    ``rig`` is a ``sim.SimRigConfig`` (size, seed, distortion, misalignment).
-    """
+def rendered_session(root: Path, rig: Any, pairs: int, views: int, gt: GtConfig = GtConfig(), image_format: str = "png",
+                     workers: int = 2, progress: Say | None = None) -> Session:
+    """A simulated session rendered straight into ``root`` (no capture step: ``dcdp simulate``),
+    reused as it is when ``root`` already holds ``pairs`` scene pairs and ``views`` calibration views
+    (the benchmarks' cache; a half-made one is redone). ``rig`` is a ``sim.SimRigConfig``."""
     import shutil
 
-    from .calib.session_stage import calibrate_session
     from .sim import simulate_session
 
     say = progress or (lambda _m: None)
@@ -59,10 +55,18 @@ def simulated_session(root: Path, rig: Any, pairs: int, views: int, gt: GtConfig
             shutil.rmtree(root)
         session = Session.create(root, SessionConfig(board=BoardConfig(cols=9, rows=6, square_mm=25.0), gt=gt))
         t0 = time.perf_counter()
-        simulate_session(session, pairs=pairs, calib_views=views, rig_config=rig, workers=workers)
+        simulate_session(session, pairs=pairs, calib_views=views, rig_config=rig, image_format=image_format, workers=workers)
         say(f"rendered {root.name} in {time.perf_counter() - t0:.0f} s")
-    session = Session(root)
-    calibrate_session(session, report=False)  # skipped when already done for these inputs
+    return Session(root)
+
+
+def simulated_session(root: Path, rig: Any, pairs: int, views: int, gt: GtConfig = GtConfig(), workers: int = 2,
+                      progress: Say | None = None) -> Session:
+    """:func:`rendered_session`, calibrated with the real calibrate stage (skipped when done)."""
+    from .calib.session_stage import calibrate_session
+
+    session = rendered_session(root, rig, pairs, views, gt, workers=workers, progress=progress)
+    calibrate_session(session, report=False)
     return session
 
 

@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from dcdp_capture.calib.accuracy import write_true_calibration
-from dcdp_capture.config import BoardConfig, GtConfig, SessionConfig, dump_toml
+from dcdp_capture.config import BoardConfig, GtConfig, dump_toml
 from dcdp_capture.fsutil import atomic_write_text
 from dcdp_capture.gt.build import build_session, load_geometry
 from dcdp_capture.gt.pair import build_pair, load_pair
@@ -212,16 +212,12 @@ def bench_accuracy(cache: Path, size, pairs: int, views: int, seed: int, k1: flo
 
 def phone_session(cache: Path, pairs: int, seed: int, k1: float) -> Session:
     """A cached simulated 4000x3000 session (the phone's 12 MP) with the simulator's true calibration."""
-    from dcdp_capture.sim import SimRigConfig, simulate_session
+    from dcdp_capture.demo import rendered_session
+    from dcdp_capture.sim import SimRigConfig
 
-    root = cache / f"phone_4000x3000_p{pairs}_s{seed}"
-    if not ((root / "session.toml").exists() and len(Session(root).complete_pairs("scenes")) == pairs):
-        shutil.rmtree(root, ignore_errors=True)
-        s = Session.create(root, SessionConfig(board=BOARD, gt=GtConfig(stereo_model="sgbm")))
-        t0 = time.perf_counter()
-        simulate_session(s, pairs=pairs, calib_views=0, rig_config=SimRigConfig(size=(4000, 3000), seed=seed, k1=k1, supersample=1))
-        say(f"bench: rendered {root.name} in {time.perf_counter() - t0:.0f} s")
-    s = Session(root)
+    rig = SimRigConfig(size=(4000, 3000), seed=seed, k1=k1, supersample=1)
+    s = rendered_session(cache / f"phone_4000x3000_p{pairs}_s{seed}", rig, pairs, 0, gt=GtConfig(stereo_model="sgbm"), workers=1,
+                         progress=lambda m: say(f"bench: {m}"))
     if not (s.maps_path).exists():
         write_true_calibration(s)
     return s

@@ -18,7 +18,6 @@ import argparse
 import json
 import os
 import platform
-import shutil
 import sys
 import tempfile
 import time
@@ -27,7 +26,7 @@ from pathlib import Path
 from dcdp_capture.calib.accuracy import compare_to_truth
 from dcdp_capture.calib.pipeline import calibrate_images, calibration_dict
 from dcdp_capture.calib.session_stage import calibrate_session
-from dcdp_capture.config import BoardConfig, CalibrationConfig, SessionConfig
+from dcdp_capture.config import BoardConfig, CalibrationConfig
 from dcdp_capture.session import Session
 
 REPO = Path(__file__).resolve().parents[1]
@@ -54,19 +53,13 @@ def bench_opencv(data: Path) -> dict:
 
 def _sim_session(cache: Path, name: str, size: tuple[int, int], views: int, fmt: str, seed: int, k1: float,
                  supersample: int = 2) -> Session:
-    """A cached simulated session with ``views`` calibration pairs (rendered once)."""
-    from dcdp_capture.sim import SimRigConfig, simulate_session
+    """A cached simulated session with ``views`` calibration pairs (rendered once; calibration at scale 0.5)."""
+    from dcdp_capture.demo import rendered_session
+    from dcdp_capture.sim import SimRigConfig
 
-    root = cache / name
-    if (root / "session.toml").exists() and len(Session(root).complete_pairs("calib")) == views:
-        return Session(root)
-    if root.exists():
-        shutil.rmtree(root)
-    session = Session.create(root, SessionConfig(board=BOARD, calibration=CalibrationConfig(scale=0.5)))
-    t0 = time.perf_counter()
-    simulate_session(session, pairs=0, calib_views=views, rig_config=SimRigConfig(size=size, seed=seed, k1=k1, supersample=supersample), image_format=fmt)
-    print(f"bench: rendered {name} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-    return session
+    rig = SimRigConfig(size=size, seed=seed, k1=k1, supersample=supersample)
+    return rendered_session(cache / name, rig, 0, views, image_format=fmt, workers=1,
+                            progress=lambda m: print(f"bench: {m}", file=sys.stderr))
 
 
 def bench_sim_accuracy(cache: Path, size: tuple[int, int], views: int, seed: int) -> dict:
