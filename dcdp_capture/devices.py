@@ -21,3 +21,15 @@ def torch_device(name: str):
 def count_parameters(module) -> int:
     """Trainable parameters of a torch module (what papers' "9.9 M" counts)."""
     return sum(p.numel() for p in module.parameters() if p.requires_grad)
+
+
+def available_memory_bytes() -> int | None:
+    """Memory the system can give a new allocation now (Linux's MemAvailable), or None where unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None

@@ -229,7 +229,7 @@ PROFILE_STAGES = (
     ("rectify (remap, full resolution)", ("gt/pair.py:rectify",)),
     ("row offset (SIFT matches, affine fit)", ("gt/row_align.py:measure_row_offset",)),
     ("to the stereo scale", ("gt/rectified.py:to_stereo_scale",)),
-    ("network passes (all)", ("stereo/infer.py:predict_tensor",)),
+    ("network passes (all, side by side)", ("stereo/infer.py:run_passes",)),
     ("SGBM", ("stereo/sgbm.py:sgbm_disparity",)),
     ("confidence and trust mask", ("gt/confidence.py:confident_mask",)),
     ("disparity back to full size", ("gt/rectified.py:upsample_disparity",)),

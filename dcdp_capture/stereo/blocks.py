@@ -67,7 +67,7 @@ class ConvGRU(nn.Module):
         z = torch.sigmoid(self.convz(hx) + cz)
         r = torch.sigmoid(self.convr(hx) + cr)
         q = torch.tanh(self.convq(torch.cat([r * h, x], dim=1)) + cq)
-        return (1 - z) * h + z * q
+        return torch.lerp(h, q, z)  # (1 - z) h + z q in one pass over memory
 
 
 class MotionEncoder(nn.Module):

@@ -8,12 +8,18 @@ away. Strips are blended linearly across the overlap.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+from typing import Callable
+
 import numpy as np
 import torch
 import torch.nn.functional as F
 
 from .model import STRIDE, DcdpStereo, level_iters
 
+# one pass's peak memory per pixel it holds: 2.16 GB of process for a 2000x1500 pass (2026-12-18, less the
+# ~0.3 GB the process holds before it), rounded up
+PASS_BYTES_PER_PIXEL = 700
 LR_SIGMA_PX = 1.0  # confidence = exp(-|left-right disagreement| / LR_SIGMA_PX), px of the input images
 
 
@@ -42,6 +48,8 @@ def _pad(x: torch.Tensor) -> tuple[torch.Tensor, int, int]:
 def _run(model: DcdpStereo, left: torch.Tensor, right: torch.Tensor, max_disp: int, iters: tuple[int, ...] | None):
     lp, h, w = _pad(left)
     rp, _, _ = _pad(right)
+    if lp.device.type == "cpu":  # the layout the CPU's convolutions are fastest in (see cpu_layout)
+        lp, rp = lp.contiguous(memory_format=torch.channels_last), rp.contiguous(memory_format=torch.channels_last)
     i8, i4, i2 = level_iters(iters)
     out = model(lp, rp, iters8=i8, iters4=i4, max_disp=max_disp, all_iters=False, iters2=i2)[-1]
     return out[0, 0, :h, :w]
@@ -130,26 +138,71 @@ def predict(
     ``flip_check``: one more pass on the pair turned upside down (rows reversed: the same stereo
     problem, other receptive fields); the disparity is the mean of the two, and the confidence
     counts the larger of the left-right and the two passes' disagreements: exp(-max(Δ_lr, Δ_flip) / σ).
+    The passes are independent and run side by side on a CPU with threads to spare (:func:`run_passes`).
     """
-    model = model.to(device).eval()
+    model = cpu_layout(model.to(device).eval())
     max_disp = int(max_disp or model.cfg.max_disp)
     lt, rt = to_tensor(left).to(device), to_tensor(right).to(device)
-    disp = predict_tensor(model, lt, rt, max_disp, strip_pixels=strip_pixels, iters=iters)
-    disp_np = _clean(disp, max_disp)
-    flipped = None
-    if flip_check:
-        up = predict_tensor(model, lt.flip(-2), rt.flip(-2), max_disp, strip_pixels=strip_pixels, iters=iters).flip(-2)
-        flipped = _clean(up, max_disp)
+
+    def pass_(a: torch.Tensor, b: torch.Tensor) -> Callable[[], torch.Tensor]:
+        return lambda: predict_tensor(model, a, b, max_disp, strip_pixels=strip_pixels, iters=iters)
+
+    passes = {"left": pass_(lt, rt)}
+    if flip_check:  # rows reversed
+        passes["upside_down"] = pass_(lt.flip(-2), rt.flip(-2))
+    if confidence:  # the right view's disparity is the left-referenced problem of the mirrored pair
+        passes["right"] = pass_(rt.flip(-1), lt.flip(-1))
+    out = run_passes(passes, lt.device, pass_pixels=min(float(lt.shape[-2] * lt.shape[-1]), strip_pixels))
+    disp_np = _clean(out["left"], max_disp)
+    flipped = _clean(out["upside_down"].flip(-2), max_disp) if flip_check else None
     conf = None
     if confidence:
-        # the right view's disparity is the left-referenced problem of the mirrored pair
-        dr = predict_tensor(model, rt.flip(-1), lt.flip(-1), max_disp, strip_pixels=strip_pixels, iters=iters).flip(-1)
-        conf = lr_confidence(disp_np, _clean(dr, max_disp))
+        conf = lr_confidence(disp_np, _clean(out["right"].flip(-1), max_disp))
         if flipped is not None:
             conf = np.minimum(conf, np.exp(-np.abs(disp_np - flipped) / LR_SIGMA_PX)).astype(np.float32)
     if flipped is not None:
         disp_np = ((disp_np + flipped) / 2).astype(np.float32)
     return disp_np, conf
+
+
+def cpu_layout(model: DcdpStereo) -> DcdpStereo:
+    """On a CPU, the network's weights in channels-last layout (in place; the values are unchanged).
+
+    oneDNN's convolutions of this network's narrow layers run 1.5-2.4x faster on channels-last
+    tensors than on NCHW ones (one thread, 2026-12-18); the window correlation keeps the plain
+    layout it gathers in (model._local_level).
+    """
+    if next(model.parameters()).device.type == "cpu":
+        model.to(memory_format=torch.channels_last)
+    return model
+
+
+def run_passes(passes: dict[str, Callable[[], torch.Tensor]], device: torch.device, pass_pixels: float) -> dict[str, torch.Tensor]:
+    """Run independent network passes; on a CPU with torch threads and memory to spare, side by side.
+
+    Two passes on one thread each beat the same passes one after the other on two threads by
+    about 1.3x at 2000x1500 (docs/build-gt.md): much of a pass is small convolutions and
+    elementwise work that a second intra-op thread barely speeds up. The threads torch has are
+    shared out among the passes for their duration (at least one each, so three passes on two
+    cores share them). Each pass holds its own activations, PASS_BYTES_PER_PIXEL for each of the
+    ``pass_pixels`` it runs at once, so no more run together than the free memory holds.
+    """
+    from ..devices import available_memory_bytes
+
+    threads = torch.get_num_threads()
+    side_by_side = len(passes) if device.type == "cpu" and threads >= 2 else 1
+    free = available_memory_bytes()
+    if free is not None:
+        side_by_side = min(side_by_side, max(1, int(free // (PASS_BYTES_PER_PIXEL * pass_pixels))))
+    if side_by_side < 2:
+        return {name: run() for name, run in passes.items()}
+    torch.set_num_threads(max(1, threads // side_by_side))
+    try:
+        with ThreadPoolExecutor(side_by_side, thread_name_prefix="dcdp-pass") as pool:
+            futures = {name: pool.submit(run) for name, run in passes.items()}
+            return {name: f.result() for name, f in futures.items()}
+    finally:
+        torch.set_num_threads(threads)
 
 
 def _clean(disp: torch.Tensor, max_disp: int) -> np.ndarray:

@@ -166,6 +166,7 @@ def _local_level(update, mask, factor, hidden, ctx, fl, fr, d, iters, rx, ry, al
     """``iters`` ConvGRU updates of ``d`` (B, 1, h, w) at 1/factor on a local 2D correlation window;
     returns the full-resolution estimates (every one with ``all_iters``, else the last)."""
     out = []
+    fl, fr = fl.contiguous(), fr.contiguous()  # the window gathers along rows: plain layout, once per level
     for i in range(iters):
         d = d.detach()  # as at 1/8: no gradient through the sampling positions
         hidden, delta = update(hidden, ctx, local_corr_2d(fl, fr, d, rx, ry), d)

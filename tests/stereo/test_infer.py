@@ -69,3 +69,45 @@ def test_flip_check_averages_the_upside_down_pass_and_tightens_the_confidence():
     np.testing.assert_allclose(d, (d0 + du[::-1]) / 2, atol=1e-4)
     np.testing.assert_allclose(c, np.minimum(c0, np.exp(-np.abs(d0 - du[::-1]) / LR_SIGMA_PX)), atol=1e-5)
     assert (c <= c0 + 1e-6).all() and (c < c0 - 1e-3).any()
+
+
+def test_passes_run_side_by_side_on_the_threads_torch_has(monkeypatch):
+    """With two or more torch threads the passes run concurrently, one thread each here, and give what
+    they give one after the other; torch's thread count is restored afterwards."""
+    import threading
+
+    from dcdp_capture.stereo import infer
+
+    model = create_model("dcdp-stereo-xs").eval()
+    rng = np.random.default_rng(1)
+    left = rng.integers(0, 256, (40, 64, 3), dtype=np.uint8)
+    right = np.roll(left, -3, axis=1)
+    sequential = predict(model, left, right, 32, flip_check=True)  # one thread (this module's setting)
+    seen = []
+    real = infer.predict_tensor
+
+    def spy(*args, **kwargs):
+        seen.append((threading.current_thread().name, torch.get_num_threads()))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(infer, "predict_tensor", spy)
+    torch.set_num_threads(3)
+    try:
+        side_by_side = predict(model, left, right, 32, flip_check=True)
+        assert torch.get_num_threads() == 3
+    finally:
+        torch.set_num_threads(1)
+    assert len(seen) == 3 and all(name.startswith("dcdp-pass") and n == 1 for name, n in seen)
+    for a, b in zip(sequential, side_by_side):
+        np.testing.assert_allclose(a, b, atol=1e-5)
+    # memory for one pass only: one after the other, on every thread
+    import dcdp_capture.devices as devices
+
+    monkeypatch.setattr(devices, "available_memory_bytes", lambda: infer.PASS_BYTES_PER_PIXEL * 40 * 64 * 1.5)
+    seen.clear()
+    torch.set_num_threads(2)
+    try:
+        predict(model, left, right, 32, flip_check=True)
+    finally:
+        torch.set_num_threads(1)
+    assert seen == [(threading.current_thread().name, 2)] * 3

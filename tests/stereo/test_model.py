@@ -63,6 +63,43 @@ def test_local_2d_window_finds_a_vertical_offset():
     assert (best == 12).all()
 
 
+def _warped_corr(fl, fr, disp, rx, ry):
+    """The local window's definition: one bilinear, zero-padded warp of the right features per offset."""
+    import torch.nn.functional as F
+
+    b, c, h, w = fl.shape
+    ys, xs = torch.meshgrid(torch.arange(h, dtype=fl.dtype), torch.arange(w, dtype=fl.dtype), indexing="ij")
+    x0, y0 = xs - disp[:, 0], ys.expand(b, h, w)
+    out = []
+    for dy in range(-ry, ry + 1):
+        for dx in range(-rx, rx + 1):
+            grid = torch.stack([2 * (x0 + dx) / (w - 1) - 1, 2 * (y0 + dy) / (h - 1) - 1], dim=-1)
+            warped = F.grid_sample(fr, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+            out.append((fl * warped).sum(1))
+    return torch.stack(out, dim=1) / c**0.5
+
+
+@pytest.mark.parametrize("rx, ry", [(3, 1), (2, 2)])
+def test_local_window_equals_bilinear_warps_with_zero_padding(monkeypatch, rx, ry):
+    import dcdp_capture.stereo.corr as corr
+
+    monkeypatch.setattr(corr, "CHUNK_ELEMENTS", 8 * 41 * 3)  # several row chunks, the last one short
+    g = torch.Generator().manual_seed(4)
+    fl = torch.randn(2, 8, 17, 41, generator=g, requires_grad=True)
+    fr = torch.randn(2, 8, 17, 41, generator=g, requires_grad=True)
+    # sub-pixel, negative and far out-of-image disparities: every border case of the zero padding
+    disp = torch.rand(2, 1, 17, 41, generator=g) * 70 - 12
+    disp[0, 0, 3, 5] = 7.0  # an integer match: the blend's weight is exactly 0
+    fast, slow = local_corr_2d(fl, fr, disp, rx, ry), _warped_corr(fl, fr, disp, rx, ry)
+    torch.testing.assert_close(fast, slow, atol=2e-5, rtol=1e-5)
+    # training differentiates through both feature maps: the gradients agree too
+    weights = torch.randn(fast.shape, generator=g)
+    grads_fast = torch.autograd.grad((fast * weights).sum(), (fl, fr))
+    grads_slow = torch.autograd.grad((slow * weights).sum(), (fl, fr))
+    for a, b in zip(grads_fast, grads_slow):
+        torch.testing.assert_close(a, b, atol=2e-5, rtol=1e-5)
+
+
 def test_convex_upsampling_of_a_constant():
     d = torch.full((1, 1, 3, 5), 2.5)
     up = convex_upsample(d, torch.randn(1, 9 * 16, 3, 5), 4)
