@@ -3,6 +3,8 @@ parameter count the docs quote."""
 
 from __future__ import annotations
 
+import os
+
 from .errors import DcdpError
 
 
@@ -24,7 +26,8 @@ def count_parameters(module) -> int:
 
 
 def available_memory_bytes() -> int | None:
-    """Memory the system can give a new allocation now (Linux's MemAvailable), or None where unknown."""
+    """Memory the system can give a new allocation now: Linux's MemAvailable; elsewhere half the physical
+    memory (a guess that errs low); None where neither can be read."""
     try:
         with open("/proc/meminfo") as f:
             for line in f:
@@ -32,4 +35,7 @@ def available_memory_bytes() -> int | None:
                     return int(line.split()[1]) * 1024
     except (OSError, ValueError, IndexError):
         pass
-    return None
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // 2
+    except (AttributeError, OSError, ValueError):
+        return None
