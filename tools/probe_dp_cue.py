@@ -36,13 +36,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 from torch import nn
 
 from dcdp_capture.difuse.losses import DeepSupervisionLoss, lam_schedule
 from dcdp_capture.difuse.model import create_model
-from dcdp_capture.testing.dp_toy import dp_shift_batch, mean_one_minus_srcc
+from dcdp_capture.testing.dp_toy import dp_shift_batch, held_out_score, mean_one_minus_srcc, write_toy_shard
 
 
 def toy_batch(gen: torch.Generator, b: int = 8, size: int = 64, gain_px: float = 2.0):
@@ -93,40 +92,6 @@ def run(model_name: str, lam: float, delay: float, steps: int, gain: float, say,
     return {"model": model_name, "lam": lam, "delay": delay, "alignment": alignment, "steps": steps, "gain_px": gain,
             "before": before, "after": after,
             "first_ssi": first["ssi"], "first_grad": first["grad"], "last_ssi": last["ssi"], "last_grad": last["grad"]}
-
-
-def write_toy_shard(path: Path, count: int, seed: int, gain: float, size_wh=(128, 96), axis: str = "y") -> Path:
-    """``count`` toy samples along ``axis`` as a dpd shard (16-bit views, black level 0), mask everywhere."""
-    from dcdp_capture.shards import ShardWriter
-
-    w, h = size_wh
-    attrs = {"source": "toy", "K": np.eye(3), "provenance": {"command": "tools/probe_dp_cue.py"}, "dp_axis": axis,
-             "dp_sign": 1, "dp_black_level": 0, "dp_white_level": 65535, "session": path.stem}
-    gen = torch.Generator().manual_seed(seed)
-    with ShardWriter(path, "dpd", (h, w), attrs) as writer:
-        for i in range(count):
-            left, right, inv = dp_shift_batch(gen, 1, max(w, h), axis, gain, rect_px=(16, 48), margin_px=24)
-            u16 = lambda t: (t[0, 0, :h, :w].numpy() * 65535).round().astype(np.uint16)  # noqa: E731
-            writer.add({"dp_left": u16(left), "dp_right": u16(right), "inv_depth": inv[0, 0, :h, :w].numpy(),
-                        "mask": np.ones((h, w), np.uint8)}, f"{i + 1:04d}")
-    return path
-
-
-def held_out_score(model: torch.nn.Module, shard: Path, same_views: bool = False) -> float:
-    """Mean 1-SRCC over the whole samples of ``shard`` (dcdp eval's metric), optionally with dp_right := dp_left."""
-    from dcdp_capture.difuse.metrics import dp_metrics
-    from dcdp_capture.shards.dataset import ShardDataset
-
-    data = ShardDataset([shard], crop_hw=None, flip=False)
-    out = []
-    model.eval()
-    with torch.no_grad():
-        for k in range(len(data)):
-            item = data[k]
-            left, right = item["dp_left"][None], item["dp_right"][None]
-            pred = model(None, left, left if same_views else right)[0][0, 0].numpy()
-            out.append(dp_metrics(pred, item["inv_depth"][0].numpy(), item["mask"][0].float().numpy())["one_minus_srcc"])
-    return float(np.mean(out))
 
 
 def run_trainer(out: Path, epochs: int, gain: float, train_args: str, say, count: int = 48, axis: str = "y") -> dict:

@@ -48,8 +48,9 @@ def _model_choices() -> list[str]:
 @click.option("--seed", default=0, show_default=True)
 @click.option("--lam", default=30.0, show_default=True, type=click.FloatRange(0.0), help="Weight λ of the gradient-matching term (30 = the paper; "
               "0 = the scale-and-shift-invariant MAE alone, as in docs/train.md's seeds comparison).")
-@click.option("--lam-delay", default=0.0, show_default=True, type=click.FloatRange(0.0, 1.0),
-              help="Fraction of the steps trained without the gradient term before λ applies (0 = the paper; docs/train.md).")
+@click.option("--lam-delay", default=0.5, show_default=True, type=click.FloatRange(0.0, 1.0),
+              help="Fraction of the steps trained without the gradient term before λ applies (0 = the paper's constant λ; "
+                   "0.5 finds the DP cue where λ from the first step often does not: docs/train.md).")
 @click.option("--alignment", default="median", show_default=True, type=click.Choice(["median", "lstsq"]),
               help="The loss's per-sample alignment of prediction and truth: median/MAD (MiDaS) or least squares (docs/train.md).")
 @click.option("--trim", default=0.0, show_default=True, type=click.FloatRange(0.0, 1.0, max_open=True),

@@ -137,9 +137,11 @@ def ssi_loss(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, lam: 
 def lam_schedule(lam: float, delay: float, step: int, total_steps: int) -> float:
     """λ at training ``step`` of ``total_steps``: 0 for the first ``delay`` fraction, then ``lam``.
 
-    ``delay = 0`` is the paper's constant λ and the default. The delay was the first fix for a
-    DP cue that was not learned under least-squares alignment (docs/train.md, "Why the DP cue
-    was not learned"); with the median alignment it is no longer needed ("The loss's alignment").
+    ``delay = 0`` is the paper's constant λ. The delay was the first fix for a DP cue that was not
+    learned under least-squares alignment (docs/train.md, "Why the DP cue was not learned"); with the
+    median alignment λ from the first step can learn it, but through `dcdp train` only in some runs,
+    so the trainer's default is ``delay = 0.5`` ("The loss's alignment": 6 of 6 runs used the cue, 5 of 10 without the delay).
+    It is a fraction of the run's length, as the learning-rate decay is: growing a run moves both.
     """
     if not 0.0 <= delay <= 1.0:
         raise ValueError(f"lam_delay must be a fraction in [0, 1], not {delay}")

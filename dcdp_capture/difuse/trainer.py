@@ -46,7 +46,7 @@ FLAGS = {"model": "--model", "crop_wh": "--size", "batch_size": "--batch", "lr":
          "alignment": "--alignment", "trim": "--trim", "confidence_weight": "--confidence-weight", "seed": "--seed",
          "init_dp": "--init-dp", "init_rgb": "--init-rgb"}
 # runs saved before a setting existed were trained with this value of it
-BEFORE = {"alignment": "lstsq", "trim": 0.0, "confidence_weight": False}
+BEFORE = {"alignment": "lstsq", "trim": 0.0, "confidence_weight": False, "lam_delay": 0.0}
 
 
 @dataclass(frozen=True)
@@ -58,7 +58,7 @@ class TrainConfig:
     lr: float = 5e-4  # 1e-4 before issue 21: on the DP toy it learned only a layout prior in 800 steps (docs/train.md)
     lr_power: float = 0.9
     lam: float = 30.0
-    lam_delay: float = 0.0  # fraction of the steps trained with λ = 0 before λ applies; 0 = the paper (losses.lam_schedule)
+    lam_delay: float = 0.5  # fraction of the steps trained with λ = 0 before λ applies; 0 = the paper (losses.lam_schedule)
     alignment: str = "median"  # the loss's per-sample alignment: "median" (MiDaS) or "lstsq" (losses.py)
     trim: float = 0.0  # share of each sample's largest residuals left out of the MAE (MiDaS' ssitrim: 0.2)
     confidence_weight: bool = True  # weigh the loss by the shards' confidence maps where every shard has one

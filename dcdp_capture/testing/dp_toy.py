@@ -4,10 +4,13 @@ The left view is a random smooth texture; the right view is the same texture war
 DP axis by d = gain · (2·inv − 1) px (bilinear); the inverse depth is a smooth field plus two
 rectangles (no ties, so 1-SRCC is meaningful). The texture is independent of depth, so only the
 shift predicts it. Used by tests/difuse/test_dp_cue.py and tools/probe_dp_cue.py to show that a
-DP network learns the cue (docs/train.md, "Why the DP cue was not learned").
+DP network learns the cue (docs/train.md, "Why the DP cue was not learned"), in memory or as the
+16-bit DP shards `dcdp train` reads (write_toy_shard, held_out_score).
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -55,4 +58,37 @@ def mean_one_minus_srcc(model: torch.nn.Module, batches) -> float:
                 conf = np.ones(inv.shape[-2:], np.float32)
                 out.append(dp_metrics(pred[i, 0].numpy(), inv[i, 0].numpy(), conf)["one_minus_srcc"])
     model.train()
+    return float(np.mean(out))
+
+
+def write_toy_shard(path: Path, count: int, seed: int, gain: float, size_wh=(128, 96), axis: str = "y") -> Path:
+    """``count`` toy samples along ``axis`` as a dpd shard (16-bit views, black level 0), mask everywhere."""
+    from ..shards import ShardWriter
+
+    w, h = size_wh
+    attrs = {"source": "toy", "K": np.eye(3), "provenance": {"command": "dcdp_capture.testing.dp_toy"}, "dp_axis": axis,
+             "dp_sign": 1, "dp_black_level": 0, "dp_white_level": 65535, "session": path.stem}
+    gen = torch.Generator().manual_seed(seed)
+    with ShardWriter(path, "dpd", (h, w), attrs) as writer:
+        for i in range(count):
+            left, right, inv = dp_shift_batch(gen, 1, max(w, h), axis, gain, rect_px=(16, 48), margin_px=24)
+            u16 = lambda t: (t[0, 0, :h, :w].numpy() * 65535).round().astype(np.uint16)  # noqa: E731
+            writer.add({"dp_left": u16(left), "dp_right": u16(right), "inv_depth": inv[0, 0, :h, :w].numpy(),
+                        "mask": np.ones((h, w), np.uint8)}, f"{i + 1:04d}")
+    return path
+
+
+def held_out_score(model: torch.nn.Module, shard: Path, same_views: bool = False) -> float:
+    """Mean 1-SRCC over the whole samples of ``shard`` (dcdp eval's metric), optionally with dp_right := dp_left."""
+    from ..shards.dataset import ShardDataset
+
+    data = ShardDataset([shard], crop_hw=None, flip=False)
+    out = []
+    model.eval()
+    with torch.no_grad():
+        for k in range(len(data)):
+            item = data[k]
+            left, right = item["dp_left"][None], item["dp_right"][None]
+            pred = model(None, left, left if same_views else right)[0][0, 0].numpy()
+            out.append(dp_metrics(pred, item["inv_depth"][0].numpy(), item["mask"][0].float().numpy())["one_minus_srcc"])
     return float(np.mean(out))

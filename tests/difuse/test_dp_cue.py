@@ -77,7 +77,7 @@ def test_lam_schedule():
 
 
 def test_train_cli_lam_delay(tmp_path, run_cli):
-    """--lam-delay reaches the trainer: λ = 0 in the first half, the full loss in validation."""
+    """The default --lam-delay 0.5 reaches the trainer: λ = 0 in the first half, the full loss in validation."""
     import csv
     import json
 
@@ -94,10 +94,29 @@ def test_train_cli_lam_delay(tmp_path, run_cli):
                         "inv_depth": inv[i, 0].numpy(), "mask": np.ones((SIZE, SIZE), np.uint8)}, f"{i + 1:04d}")
     out = tmp_path / "run"
     result = run_cli("train", "--data", tmp_path / "toy.h5", "--out", out, "--model", "dp", "--size", f"{SIZE}x{SIZE}",
-                     "--epochs", "2", "--batch-size", "2", "--lam-delay", "0.5")
+                     "--epochs", "2", "--batch-size", "2")
     assert result.exit_code == 0, result.output
     assert json.loads((out / "config.json").read_text())["train"]["lam_delay"] == 0.5
     rows = list(csv.DictReader(open(out / "log.csv")))
     # epoch 1 trains on L_ssi alone; validation always adds 30 · L_grad (a toy with edges)
     assert float(rows[0]["train_loss"]) * 3 < float(rows[0]["val_loss"])
     assert run_cli("train", "--dry-run", "--lam-delay", "1.5").exit_code == 2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_dcdp_train_defaults_learn_the_dp_cue(tmp_path, run_cli, seed):
+    """`dcdp train --model dp` on its defaults learns the toy's DP cue from scratch (docs/train.md, "The
+    delay as the default"): 48 toy samples as 16-bit DP shards, 30 epochs; held-out 1-SRCC well below
+    chance, and a lot worse with the shift removed. Seed 0 did not learn it with λ = 30 from the first step."""
+    from dcdp_capture.difuse.checkpoint import load_checkpoint
+    from dcdp_capture.testing.dp_toy import held_out_score, write_toy_shard
+
+    train_shard = write_toy_shard(tmp_path / "toy_train.h5", 48, 0, 2.0)
+    held_out = write_toy_shard(tmp_path / "toy_heldout.h5", 16, 1, 2.0)
+    result = run_cli("train", "--data", train_shard, "--out", tmp_path / "run", "--model", "dp", "--epochs", "30",
+                     "--seed", str(seed))
+    assert result.exit_code == 0, result.output
+    trained, _ = load_checkpoint(tmp_path / "run" / "last.pt")
+    score, without_shift = held_out_score(trained, held_out), held_out_score(trained, held_out, same_views=True)
+    assert score < 0.5 and without_shift - score > 0.2, (score, without_shift)

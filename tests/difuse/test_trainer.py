@@ -59,7 +59,8 @@ def test_training_learns_checkpoints_and_resumes(tmp_path):
     first = train(data, run, cfg)
     rows = list(csv.DictReader(open(run / "log.csv")))
     assert [int(r["epoch"]) for r in rows] == [1, 2, 3, 4]
-    assert float(rows[-1]["train_loss"]) < float(rows[0]["train_loss"])  # it learns
+    # it learns: validation scores the full loss every epoch (training's first half is λ = 0, the default delay)
+    assert float(rows[-1]["val_loss"]) < float(rows[0]["val_loss"])
     assert (run / "best.pt").exists() and (run / "loss.png").exists() and first.val_samples >= 1
     more = train(data, run, TrainConfig(**{**cfg.__dict__, "epochs": 5}))
     rows = list(csv.DictReader(open(run / "log.csv")))
