@@ -72,6 +72,8 @@ def test_training_learns_checkpoints_and_resumes(tmp_path):
     with pytest.raises(DcdpError, match=r"trained with --alignment 'median' \(now 'lstsq'\)"):  # a run keeps its loss
         train(data, run, TrainConfig(**{**cfg.__dict__, "epochs": 6, "alignment": "lstsq"}))
     assert json.loads((run / "config.json").read_text())["train"]["alignment"] == "median"
+    with pytest.raises(DcdpError, match=r"trained with --lam-delay 0\.5 \(now 0(\.0)?\)"):  # and its λ schedule
+        train(data, run, TrainConfig(**{**cfg.__dict__, "epochs": 6, "lam_delay": 0.0}))
 
 
 def test_confidence_weighs_the_loss(tmp_path):
