@@ -180,9 +180,9 @@ def cpu_layout(model: DcdpStereo) -> DcdpStereo:
 def run_passes(passes: dict[str, Callable[[], torch.Tensor]], device: torch.device, pass_pixels: float) -> dict[str, torch.Tensor]:
     """Run independent network passes; on a CPU with torch threads and memory to spare, side by side.
 
-    Two passes on one thread each beat the same passes one after the other on two threads by
-    about 1.3x at 2000x1500 (docs/build-gt.md): much of a pass is small convolutions and
-    elementwise work that a second intra-op thread barely speeds up. The threads torch has are
+    Passes on one thread each beat the same passes one after the other on two threads by 8-9 % at
+    2000x1500 (docs/build-gt.md): much of a pass is small convolutions and elementwise work that a
+    second intra-op thread speeds up less than a second pass does. The threads torch has are
     shared out among the passes for their duration (at least one each, so three passes on two
     cores share them). Each pass holds its own activations, PASS_BYTES_PER_PIXEL for each of the
     ``pass_pixels`` it runs at once, so no more run together than the free memory holds.
