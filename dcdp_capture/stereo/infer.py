@@ -15,6 +15,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ..devices import available_memory_bytes
 from .model import STRIDE, DcdpStereo, level_iters
 
 # one pass's peak memory per pixel it holds: 2.16 GB of process for a 2000x1500 pass (2026-12-18, less the
@@ -48,8 +49,6 @@ def _pad(x: torch.Tensor) -> tuple[torch.Tensor, int, int]:
 def _run(model: DcdpStereo, left: torch.Tensor, right: torch.Tensor, max_disp: int, iters: tuple[int, ...] | None):
     lp, h, w = _pad(left)
     rp, _, _ = _pad(right)
-    if lp.device.type == "cpu":  # the layout the CPU's convolutions are fastest in (see cpu_layout)
-        lp, rp = lp.contiguous(memory_format=torch.channels_last), rp.contiguous(memory_format=torch.channels_last)
     i8, i4, i2 = level_iters(iters)
     out = model(lp, rp, iters8=i8, iters4=i4, max_disp=max_disp, all_iters=False, iters2=i2)[-1]
     return out[0, 0, :h, :w]
@@ -169,8 +168,9 @@ def cpu_layout(model: DcdpStereo) -> DcdpStereo:
     """On a CPU, the network's weights in channels-last layout (in place; the values are unchanged).
 
     oneDNN's convolutions of this network's narrow layers run 1.5-2.4x faster on channels-last
-    tensors than on NCHW ones (one thread, 2026-12-18); the window correlation keeps the plain
-    layout it gathers in (model._local_level).
+    tensors than on NCHW ones (one thread, 2026-12-18); the activations follow the weights' layout
+    from the first convolution on, and the window correlation keeps the plain layout it gathers in
+    (model._local_level).
     """
     if next(model.parameters()).device.type == "cpu":
         model.to(memory_format=torch.channels_last)
@@ -187,8 +187,6 @@ def run_passes(passes: dict[str, Callable[[], torch.Tensor]], device: torch.devi
     cores share them). Each pass holds its own activations, PASS_BYTES_PER_PIXEL for each of the
     ``pass_pixels`` it runs at once, so no more run together than the free memory holds.
     """
-    from ..devices import available_memory_bytes
-
     threads = torch.get_num_threads()
     side_by_side = len(passes) if device.type == "cpu" and threads >= 2 else 1
     free = available_memory_bytes()

@@ -100,3 +100,17 @@ def test_the_checkpoint_train_prints_pastes_into_eval_from_another_folder(run_cl
     assert printed == str((work / "run" / "best.pt").resolve())
     monkeypatch.chdir(tmp_path)
     assert run_cli("eval", "--checkpoint", printed, "--data", shard).exit_code == 0
+
+
+def test_train_option_defaults_are_the_trainer_config_defaults():
+    """`dcdp train` spells its defaults out (the CLI does not import torch to read them): they must be
+    TrainConfig's, so a default changed in one place is not silently a different default in the other."""
+    import dataclasses
+
+    from dcdp_capture.commands.difuse import train
+    from dcdp_capture.difuse.trainer import TrainConfig
+
+    config = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
+    options = {p.name: p.default for p in train.params}
+    for name in ("lr", "lam", "lam_delay", "alignment", "trim", "confidence_weight", "seed", "epochs", "batch_size", "workers"):
+        assert options[name] == config[name], name

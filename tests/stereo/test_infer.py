@@ -101,9 +101,7 @@ def test_passes_run_side_by_side_on_the_threads_torch_has(monkeypatch):
     for a, b in zip(sequential, side_by_side):
         np.testing.assert_allclose(a, b, atol=1e-5)
     # memory for one pass only: one after the other, on every thread
-    import dcdp_capture.devices as devices
-
-    monkeypatch.setattr(devices, "available_memory_bytes", lambda: infer.PASS_BYTES_PER_PIXEL * 40 * 64 * 1.5)
+    monkeypatch.setattr(infer, "available_memory_bytes", lambda: infer.PASS_BYTES_PER_PIXEL * 40 * 64 * 1.5)
     seen.clear()
     torch.set_num_threads(2)
     try:
