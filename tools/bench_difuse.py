@@ -126,8 +126,8 @@ def main() -> None:
     ap.add_argument("--init-dp", help="difuse only: DP encoder from this checkpoint (a CmTL joint stage)")
     ap.add_argument("--init-rgb", help="difuse only: RGB encoder from this checkpoint (a CmTL joint stage)")
     ap.add_argument("--alignment", choices=["median", "lstsq"], default="median", help="the loss's alignment (dcdp train --alignment)")
-    ap.add_argument("--lam-delay", type=float, default=0.0,
-                    help="fraction of the steps trained with λ = 0 first (0 = the paper; docs/train.md)")
+    ap.add_argument("--lam-delay", type=float, default=TrainConfig.lam_delay,
+                    help="fraction of the steps trained with λ = 0 first (default: the trainer's; 0 = the paper; docs/train.md)")
     ap.add_argument("--cmtl", type=int, nargs=3, metavar=("E_DP", "E_RGB", "E_JOINT"),
                     help="difuse by CmTL with these stage epochs; the other models from scratch for their sum")
     a = ap.parse_args()

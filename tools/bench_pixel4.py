@@ -123,8 +123,8 @@ def main() -> None:
     ap.add_argument("--lr", type=float, default=5e-4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--lam", type=float, default=30.0, help="weight of the gradient-matching term (paper: 30)")
-    ap.add_argument("--lam-delay", type=float, default=0.0,
-                    help="fraction of the steps trained with λ = 0 first (0 = the paper; docs/train.md)")
+    ap.add_argument("--lam-delay", type=float, default=TrainConfig.lam_delay,
+                    help="fraction of the steps trained with λ = 0 first (default: the trainer's; 0 = the paper; docs/train.md)")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     say = lambda m: print(m, file=sys.stderr)  # noqa: E731
