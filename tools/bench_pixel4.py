@@ -11,6 +11,10 @@
    sub-pixel peak), scored with the same metrics (they are affine- and sign-invariant); the
    image row (a layout prior with no DP); and the untrained dp network (same seed).
 
+``--input-scale S [S ...]``: every row at each scale: the network (and the raw-shift baseline) runs on
+the views area-resampled by S and its output is resized back to 1344x1008, where it is scored
+(``dcdp eval --input-scale``; docs/train.md says which scale and why).
+
     OMP_NUM_THREADS=1 .venv/bin/python tools/bench_pixel4.py --sim /tmp/dcdp_bench/sim_dp_train.h5 \
         --out /tmp/dcdp_bench/pixel4 --epochs 20 --lam 0
 """
@@ -64,20 +68,26 @@ def _row(s: dict, a: dict) -> np.ndarray:
     return np.repeat(np.arange(h, dtype=np.float32)[:, None], w, 1)
 
 
-def _shift(s: dict, a: dict) -> np.ndarray:
-    return -int(a["dp_sign"]) * dense_shift(s["dp_left"], s["dp_right"], float(a["dp_black_level"]), a["dp_axis"])
+def _shift(s: dict, a: dict, scale: float = 1.0) -> np.ndarray:
+    h, w = s["dp_left"].shape
+    views = [s[k].astype(np.float32) for k in ("dp_left", "dp_right")]
+    if scale != 1:
+        views = [cv2.resize(v, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_AREA) for v in views]
+    shift = -int(a["dp_sign"]) * dense_shift(*views, float(a["dp_black_level"]), a["dp_axis"])
+    return shift if scale == 1 else cv2.resize(shift, (w, h), interpolation=cv2.INTER_LINEAR)
 
 
-def baselines(shard: Path) -> list[dict]:
-    """Trivial predictors scored like the models: the raw DP shift, and the row position."""
+def baselines(shard: Path, scale: float = 1.0) -> list[dict]:
+    """Trivial predictors scored like the models: the raw DP shift (measured at ``scale``), and the row position."""
     out = []
     for name, fn in (("baseline: raw DP shift (dense NCC)", _shift), ("baseline: image row (no DP)", _row)):
         per = []
         with ShardReader(shard) as r:
             for i in range(len(r)):
                 s = r.read(i)
-                per.append(dp_metrics(fn(s, r.attrs), s["inv_depth"], s["mask"].astype(np.float32)))
-        out.append({"model": name, "samples": len(per), "metrics": mean_metrics(per), "per_sample": per})
+                pred = fn(s, r.attrs, scale) if fn is _shift else fn(s, r.attrs)
+                per.append(dp_metrics(pred, s["inv_depth"], s["mask"].astype(np.float32)))
+        out.append({"model": name, "samples": len(per), "metrics": mean_metrics(per), "per_sample": per, "input_scale": scale})
     return out
 
 
@@ -125,6 +135,8 @@ def main() -> None:
     ap.add_argument("--lam", type=float, default=30.0, help="weight of the gradient-matching term (paper: 30)")
     ap.add_argument("--lam-delay", type=float, default=TrainConfig.lam_delay,
                     help="fraction of the steps trained with λ = 0 first (default: the trainer's; 0 = the paper; docs/train.md)")
+    ap.add_argument("--input-scale", type=float, nargs="+", default=[1.0],
+                    help="evaluate with the views resampled by each of these factors (dcdp eval --input-scale)")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     say = lambda m: print(m, file=sys.stderr)  # noqa: E731
@@ -139,25 +151,29 @@ def main() -> None:
         ckpt = a.out / "dp_run" / "last.pt"
         say(f"trained in {time.perf_counter() - t0:.0f} s; sim validation {res.last}")
     same = equal_views_shard(shard, a.out / "shards" / "pixel4_dp_equal_views.h5")
-    results = [evaluate(ckpt, [shard], a.out / "eval", progress=say).as_dict(),  # as dicts, beside the baselines' rows
-               evaluate(ckpt, [same], a.out / "eval_equal_views", progress=say).as_dict(),
-               evaluate(untrained_checkpoint(a.out / "untrained.pt", shard, a.seed), [shard], a.out / "eval_untrained",
-                        progress=say).as_dict(),
-               *baselines(shard)]
-    results[0]["model"] = "dp (sim-trained, final epoch)"
-    results[1]["model"] = "the same checkpoint, dp_right := dp_left (DP shift removed)"
-    results[2]["model"] = "dp at its random initialisation (seed, no training)"
+    untrained = untrained_checkpoint(a.out / "untrained.pt", shard, a.seed)
+    results = []
+    for scale in a.input_scale:
+        tag = "" if scale == 1 else f"_x{scale:g}"
+        rows = [(ckpt, shard, "eval", "dp (sim-trained, final epoch)"),
+                (ckpt, same, "eval_equal_views", "the same checkpoint, dp_right := dp_left (DP shift removed)"),
+                (untrained, shard, "eval_untrained", "dp at its random initialisation (seed, no training)")]
+        for path, data, sub, name in rows:  # as dicts, beside the baselines' rows
+            results.append(evaluate(path, [data], a.out / (sub + tag), progress=say, input_scale=scale).as_dict() | {"model": name})
+        results += baselines(shard, scale)
     lines = [f"Command: `OMP_NUM_THREADS=1 .venv/bin/python tools/bench_pixel4.py {shlex.join(sys.argv[1:])}`", "",
              f"Pixel 4 import: dp_axis {imported['dp_axis']}, dp_sign {imported['dp_sign']:+d}, grid 1344x1008, mask = GT > 0.", "",
-             "| model | scenes | 1-SRCC | AIWE(1) | AIWE(2) |", "|---|---|---|---|---|"]
+             "| input scale | model | scenes | 1-SRCC | AIWE(1) | AIWE(2) |", "|---|---|---|---|---|---|"]
     for r in results:
         m = r["metrics"]
-        lines.append(f"| {r['model']} | {r['samples']} | {m['one_minus_srcc']:.4f} | {m['aiwe1']:.4f} | {m['aiwe2']:.4f} |")
+        lines.append(f"| {r['input_scale']:g} | {r['model']} | {r['samples']} | {m['one_minus_srcc']:.4f} | {m['aiwe1']:.4f} | "
+                     f"{m['aiwe2']:.4f} |")
     lines += ["", "Per scene (1-SRCC): " + "; ".join(
-        f"{r['model']}: " + ", ".join(f"{p['one_minus_srcc']:.3f}" for p in r["per_sample"]) for r in results)]
+        f"x{r['input_scale']:g} {r['model']}: " + ", ".join(f"{p['one_minus_srcc']:.3f}" for p in r["per_sample"]) for r in results)]
     text = "\n".join(lines) + "\n"
     (a.out / "table.md").write_text(text)
-    (a.out / "results.json").write_text(json.dumps([{k: r[k] for k in ("model", "samples", "metrics", "per_sample")} for r in results], indent=1))
+    (a.out / "results.json").write_text(json.dumps([{k: r[k] for k in ("model", "input_scale", "samples", "metrics", "per_sample")}
+                                                    for r in results], indent=1))
     print(text)
 
 

@@ -19,6 +19,12 @@ MODEL_HELP = ("Network: DiFuse-Net, its variants, the baselines or an ablation (
               "Default: difuse; with --stage dp|rgb the stage's variant.")
 
 
+input_scale_option = click.option(
+    "--input-scale", default=1.0, show_default=True, type=click.FloatRange(0.05, 4.0),
+    help="Run the network on the images resampled by this factor and bring its output back to their size: e.g. 0.3 "
+         "for real DP views whose disparity is ~3x a simulated training shard's (docs/train.md, the Pixel 4 check).")
+
+
 def _model_choices() -> list[str]:
     from ..difuse.configs import MODEL_NAMES  # torch-free, so `dcdp --help` stays fast
 
@@ -136,9 +142,10 @@ def _resolve_model(model: str | None, stage: str | None, cmtl: bool, init_dp, in
 @click.option("--protocol", type=click.Choice(["dcdp", "google"]), default="dcdp", show_default=True,
               help="dcdp: whole samples in the shards' units; google: the official dual_pixels evaluation (centre 512x384 "
                    "rows x columns, its target unit, confidence weights), comparable with the papers' tables (docs/metrics.md).")
+@input_scale_option
 @device_option()
 @json_option
-def eval_(checkpoints, data, out_dir, protocol, device, as_json) -> None:
+def eval_(checkpoints, data, out_dir, protocol, input_scale, device, as_json) -> None:
     """1-SRCC, AIWE(1), AIWE(2) (the Google dual-pixel definitions) on shards.
 
     \b
@@ -150,13 +157,14 @@ def eval_(checkpoints, data, out_dir, protocol, device, as_json) -> None:
     results = []
     for k, ckpt in enumerate(checkpoints):
         sub = None if out_dir is None else (out_dir if len(checkpoints) == 1 else out_dir / f"{k:02d}_{ckpt.stem}")
-        results.append(evaluate(ckpt, expand_shards(data), sub, device=device, progress=progress, protocol=protocol))
+        results.append(evaluate(ckpt, expand_shards(data), sub, device=device, progress=progress, protocol=protocol,
+                                input_scale=input_scale))
     if out_dir is not None and len(checkpoints) > 1:
         from ..fsutil import atomic_write_text
 
         atomic_write_text(out_dir / "table.md", metrics_table(results))
     if as_json:
-        emit_json([{k: getattr(r, k) for k in ("checkpoint", "model", "protocol", "samples", "metrics")} for r in results])
+        emit_json([{k: getattr(r, k) for k in ("checkpoint", "model", "protocol", "input_scale", "samples", "metrics")} for r in results])
     else:
         click.echo(metrics_table(results), nl=False)
 
@@ -172,8 +180,9 @@ def eval_(checkpoints, data, out_dir, protocol, device, as_json) -> None:
 @click.option("--grid-scale", type=str, metavar="SX,SY",
               help="The DP grid against the RGB along x and y where its pixels are not square, e.g. 0.5,0.25 for Google's "
               "pdcapture (default: the training shards').")
+@input_scale_option
 @device_option()
-def predict(checkpoint, rgb, dp_left, dp_right, out, black_level, white_level, grid_scale, device) -> None:
+def predict(checkpoint, rgb, dp_left, dp_right, out, black_level, white_level, grid_scale, input_scale, device) -> None:
     """Relative inverse depth for one RGB image and its DP views (all on one grid).
 
     \b
@@ -185,6 +194,6 @@ def predict(checkpoint, rgb, dp_left, dp_right, out, black_level, white_level, g
     scale = parse_numbers(grid_scale, 2) if grid_scale else None
     if grid_scale and (scale is None or not all(0 < v <= 1 for v in scale)):
         raise click.BadParameter("give two numbers in (0, 1], e.g. 0.5,0.25.", param_hint="--grid-scale")
-    pred = predict_files(checkpoint, rgb, dp_left, dp_right, out, device, black_level, white_level, scale)
+    pred = predict_files(checkpoint, rgb, dp_left, dp_right, out, device, black_level, white_level, scale, input_scale)
     bar = " with a colour bar at the right" if out.suffix.lower() == ".png" else ""
     click.echo(f"wrote {out.resolve()} ({pred.shape[1]}x{pred.shape[0]}{bar})", err=True)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from ..fsutil import atomic_path, atomic_write_json, atomic_write_text, provenance
 from ..progress import Say, Steps
@@ -27,13 +28,33 @@ def _affine_fit(pred: np.ndarray, gt: np.ndarray, w: np.ndarray) -> np.ndarray:
     return pred * coef[0] + coef[1]
 
 
+def predict_scaled(model: torch.nn.Module, inputs: tuple[torch.Tensor | None, ...], input_scale: float = 1.0) -> torch.Tensor:
+    """The model's full-resolution prediction (B, 1, H, W) for ``inputs`` = (rgb (B, 3, H, W), dp_left,
+    dp_right (B, 1, H, W), None where the variant takes none), run on the inputs resampled by
+    ``input_scale`` (area averaging when shrinking, bilinear when enlarging) and resized back to H x W
+    bilinearly. A network trained on images whose DP disparity and structures are smaller in pixels
+    than the data's sees them at its training scale this way (docs/train.md, the Pixel 4 check)."""
+    if not input_scale > 0:
+        raise ValueError(f"input_scale must be > 0, not {input_scale}")
+    if input_scale == 1.0:
+        return model(*inputs)[0]
+    shape = next(t.shape[-2:] for t in inputs if t is not None)
+    size = (max(8, round(shape[0] * input_scale)), max(8, round(shape[1] * input_scale)))
+    mode = "area" if input_scale < 1 else "bilinear"
+    scaled = tuple(None if t is None else F.interpolate(t, size=size, mode=mode, **({} if mode == "area" else {"align_corners": False}))
+                   for t in inputs)
+    return F.interpolate(model(*scaled)[0], size=tuple(shape), mode="bilinear", align_corners=False)
+
+
 @torch.no_grad()
 def evaluate(checkpoint: Path, data: list[Path], out_dir: Path | None = None, device: str = "cpu", progress: Say | None = None,
-             protocol: str = "dcdp") -> EvalResult:
+             protocol: str = "dcdp", input_scale: float = 1.0) -> EvalResult:
     """Mean metrics over every sample of ``data`` under ``protocol`` (protocols.py: "dcdp" scores whole
     samples in the shard's units, "google" the official evaluation); writes metrics.json etc. With
     "google" and ``out_dir``, each whole-sample prediction is also written as
-    ``out_dir/model_prediction/PAIR.npy``, the layout the official script reads."""
+    ``out_dir/model_prediction/PAIR.npy``, the layout the official script reads. ``input_scale``: the
+    network runs on the samples resampled by it, the prediction is scored at the sample's size
+    (:func:`predict_scaled`)."""
     say = progress or (lambda _m: None)
     model, record = load_checkpoint(checkpoint, device)
     dataset = ShardDataset(data, crop_hw=None, flip=False)
@@ -44,7 +65,7 @@ def evaluate(checkpoint: Path, data: list[Path], out_dir: Path | None = None, de
         reader_index, sample_index = dataset.index[k]
         reader = dataset.readers[reader_index]
         batch = {name: t[None] for name, t in item.items()}
-        pred = model(*model_inputs(batch, model, torch.device(device)))[0][0, 0].cpu().numpy()
+        pred = predict_scaled(model, model_inputs(batch, model, torch.device(device)), input_scale)[0, 0].cpu().numpy()
         arrays = {name: item[name][0].numpy() for name in ("inv_depth", "mask", "confidence") if name in item}
         scored_pred, gt, conf = scored_arrays(protocol, pred, arrays, reader.attrs)
         if protocol == "google" and out_dir is not None:
@@ -62,8 +83,8 @@ def evaluate(checkpoint: Path, data: list[Path], out_dir: Path | None = None, de
         steps.done(f"  [{k + 1}/{len(dataset)}] {reader.pair_id(sample_index)}: "
                    + ", ".join(f"{METRIC_NAMES[m]} {v:.4f}" for m, v in per_image[-1].items()))
     steps.close()
-    result = EvalResult(checkpoint=str(checkpoint), model=record["model_name"], protocol=protocol, samples=len(per_image),
-                        metrics=mean_metrics(per_image), per_sample=per_image, provenance=provenance())
+    result = EvalResult(checkpoint=str(checkpoint), model=record["model_name"], protocol=protocol, input_scale=input_scale,
+                        samples=len(per_image), metrics=mean_metrics(per_image), per_sample=per_image, provenance=provenance())
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         atomic_write_json(out_dir / "metrics.json", result.as_dict())
@@ -77,7 +98,8 @@ def metrics_table(results: list[EvalResult]) -> str:
     lines = ["| model | checkpoint | protocol | samples | 1-SRCC | AIWE(1) | AIWE(2) |", "|---|---|---|---|---|---|---|"]
     for r in results:
         m = r.metrics
-        lines.append(f"| {r.model} | {r.checkpoint} | {r.protocol} | {r.samples} | {m['one_minus_srcc']:.4f} | "
+        protocol = r.protocol if r.input_scale == 1 else f"{r.protocol}, input x{r.input_scale:g}"
+        lines.append(f"| {r.model} | {r.checkpoint} | {protocol} | {r.samples} | {m['one_minus_srcc']:.4f} | "
                      f"{m['aiwe1']:.4f} | {m['aiwe2']:.4f} |")
     return "\n".join(lines) + "\n"
 
@@ -188,10 +210,11 @@ def with_colour_bar(img: np.ndarray, cmap, width_px: int | None = None) -> np.nd
 @torch.no_grad()
 def predict_files(checkpoint: Path, rgb_path: Path | None, dp_left_path: Path | None, dp_right_path: Path | None,
                   out: Path, device: str = "cpu", black_level: float | None = None, white_level: float | None = None,
-                  grid_scale: tuple[float, float] | None = None) -> np.ndarray:
+                  grid_scale: tuple[float, float] | None = None, input_scale: float = 1.0) -> np.ndarray:
     """Relative inverse depth (H, W) float32 in (0, 1) for one RGB + DP pair; .npy or colour .png.
 
-    ``grid_scale``: the DP grid against the RGB along x and y (default: the training shards', where it was not square)."""
+    ``grid_scale``: the DP grid against the RGB along x and y (default: the training shards', where it was not square).
+    ``input_scale``: the network runs on the inputs resampled by it, the output is at their size (:func:`predict_scaled`)."""
     from ..errors import DcdpError
     from ..imageio import read_rgb8, write_image
 
@@ -219,7 +242,7 @@ def predict_files(checkpoint: Path, rgb_path: Path | None, dp_left_path: Path | 
     shapes = {tuple(t.shape[-2:]) for t in tensors.values()}
     if len(shapes) > 1:
         raise DcdpError(f"the DP views differ in size ({', '.join(f'{w}x{h}' for h, w in sorted(shapes))}): {dp_left_path}, {dp_right_path}.")
-    pred = model(*model_inputs(tensors, model, torch.device(device)))[0][0, 0].cpu().numpy().astype(np.float32)
+    pred = predict_scaled(model, model_inputs(tensors, model, torch.device(device)), input_scale)[0, 0].cpu().numpy().astype(np.float32)
     if out.suffix.lower() == ".npy":
         with atomic_path(out) as tmp:
             with open(tmp, "wb") as fh:

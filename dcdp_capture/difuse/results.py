@@ -34,6 +34,7 @@ class EvalResult:
     checkpoint: str
     model: str
     protocol: str  # dcdp | google
+    input_scale: float  # the network ran on the samples resampled by this factor (1 = as stored)
     samples: int  # scored samples (those with enough ground truth)
     metrics: dict[str, float]  # one_minus_srcc, aiwe1, aiwe2: means over the samples
     per_sample: list[dict[str, float]]

@@ -114,3 +114,28 @@ def test_train_option_defaults_are_the_trainer_config_defaults():
     options = {p.name: p.default for p in train.params}
     for name in ("lr", "lam", "lam_delay", "alignment", "trim", "confidence_weight", "seed", "epochs", "batch_size", "workers"):
         assert options[name] == config[name], name
+
+
+def test_eval_and_predict_at_another_input_scale(run_cli, tmp_path):
+    import numpy as np
+
+    from dcdp_capture.imageio import write_image
+
+    shard = write_shard(tmp_path / "a.h5", "s1", 3)
+    assert run_cli("train", "--data", shard, "--out", tmp_path / "run", "--model", "dp", "--size", "48x32", "--epochs", "1",
+                   "--batch-size", "2").exit_code == 0
+    ckpt = tmp_path / "run" / "last.pt"
+    result = run_cli("eval", "--checkpoint", ckpt, "--data", shard, "--input-scale", "0.5", "--json", "--out", tmp_path / "ev")
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)[0]["input_scale"] == 0.5
+    assert json.loads((tmp_path / "ev" / "metrics.json").read_text())["input_scale"] == 0.5
+    assert "dcdp, input x0.5" in (tmp_path / "ev" / "table.md").read_text()
+    rng = np.random.default_rng(0)
+    for name in ("l.png", "r.png"):
+        write_image(tmp_path / name, rng.integers(2000, 12000, (48, 64)).astype(np.uint16))
+    ok = run_cli("predict", "--checkpoint", ckpt, tmp_path / "l.png", tmp_path / "l.png", tmp_path / "r.png",  # dp: RGB ignored
+                 "--out", tmp_path / "d.npy", "--input-scale", "0.5")
+    assert ok.exit_code == 0, ok.output
+    assert np.load(tmp_path / "d.npy").shape == (48, 64)
+    bad = run_cli("eval", "--checkpoint", ckpt, "--data", shard, "--input-scale", "0")
+    assert bad.exit_code == 2 and "--input-scale" in bad.output
