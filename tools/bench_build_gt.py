@@ -229,7 +229,7 @@ PROFILE_STAGES = (
     ("rectify (remap, full resolution)", ("gt/pair.py:rectify",)),
     ("row offset (SIFT matches, affine fit)", ("gt/row_align.py:measure_row_offset",)),
     ("to the stereo scale", ("gt/rectified.py:to_stereo_scale",)),
-    ("network passes (all, side by side)", ("stereo/infer.py:run_passes",)),
+    ("network passes (all, side by side)", ("stereo/passes.py:run_passes",)),
     ("SGBM", ("stereo/sgbm.py:sgbm_disparity",)),
     ("confidence and trust mask", ("gt/confidence.py:confident_mask",)),
     ("disparity back to full size", ("gt/rectified.py:upsample_disparity",)),
@@ -239,22 +239,25 @@ PROFILE_STAGES = (
 )
 
 
-def bench_profile(cache: Path, seed: int, k1: float, model: str) -> dict:
-    """One 12 MP simulated pair through build-gt's pair stage under cProfile, with [gt] defaults and
-    ``model``; SGBM on the same stereo inputs, timed alone, for the ratio; the shard write timed apart."""
+def bench_profile(cache: Path, seed: int, k1: float, model: str, overrides: dict[str, str] | None = None) -> dict:
+    """One 12 MP simulated pair through build-gt's pair stage under cProfile, with [gt] defaults (but
+    ``overrides``, KEY -> VALUE as text) and ``model``; SGBM on the same stereo inputs, timed alone, for
+    the ratio; the shard write timed apart."""
     import cProfile
     import pstats
 
-    from dcdp_capture.gt.rectified import stereo_inputs
+    from probe_gt_mask import with_gt  # tools/ is the script's folder
+
+    from dcdp_capture.gt.rectified import gt_backend, stereo_inputs
     from dcdp_capture.shards.writer import ShardWriter
-    from dcdp_capture.stereo.backends import get_backend
     from dcdp_capture.stereo.sgbm import sgbm_disparity
 
     base = phone_session(cache, 2, seed, k1)  # the first pair of the session bench_workers builds
     session = base.with_config(dataclasses.replace(base.config, gt=GtConfig(stereo_model=model)))  # this code's [gt] defaults
+    session = with_gt(session, overrides or {})
     gt = session.config.gt
     pid = session.complete_pairs("scenes")[0]
-    backend = get_backend(model, flip_check=gt.flip_check)
+    backend = gt_backend(gt, model)
     geometry = load_geometry(session)
     profile = cProfile.Profile()
     t0 = time.perf_counter()
@@ -384,6 +387,7 @@ def main() -> int:
     ap.add_argument("--json", type=Path, help="also write the results here")
     ap.add_argument("--profile", action="store_true", help="only: one 12 MP pair's stages under cProfile (--profile-model), beside SGBM")
     ap.add_argument("--profile-model", default="shipped")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="--profile: override a [gt] key")
     ap.add_argument("--workers-12mp", type=int, default=0, metavar="N", help="only: build N 12 MP pairs with 1 and with 2 workers")
     args = ap.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -393,7 +397,8 @@ def main() -> int:
                "command": "python tools/bench_build_gt.py " + " ".join(sys.argv[1:])}
     if args.profile or args.workers_12mp:
         if args.profile:
-            results["profile_12mp"] = bench_profile(args.cache, args.seed, args.k1, args.profile_model)
+            overrides = dict(kv.split("=", 1) for kv in args.set)
+            results["profile_12mp"] = bench_profile(args.cache, args.seed, args.k1, args.profile_model, overrides) | {"set": overrides}
         if args.workers_12mp:
             results["workers_12mp"] = bench_workers(args.cache, args.seed, args.k1, args.profile_model, args.workers_12mp)
         emit_json(results, args.json)

@@ -26,7 +26,8 @@ Methods (``--method``, repeatable; default sgbm+wls, sgbm-lr, shipped, fused)
               the network / SGBM and the network together (stereo/fused.py); mask: the [gt] rules
   suffixes    +adapt (test-time adaptation on the pair itself first, [adapt] defaults; real
               pairs only unless --adapt-synth), @S ([gt] stereo_max_scale = S), -noflip (no
-              upside-down pass)
+              upside-down pass), -fullchecks (the check passes with the 1/2 level, [gt]
+              check_half_level = true: the default before 2026-12-23); both: -fullchecks-noflip
 
 Conditions: the pair as is, and with the right view shifted down by ``--shift`` px (2); both go
 through row alignment ([gt] row_align, on by default); ``--raw-shift`` adds the shifted pair with
@@ -52,6 +53,8 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+
+from dcdp_capture.config import GtConfig
 
 MOTORCYCLE_MAX_DISP = 80  # Middlebury publishes ndisp = 270 at full size: 270 / 4, up to a multiple of 16
 ALOE_MAX_DISP = 112  # the GT's largest value, 211 full-size px, halved, up to a multiple of 16
@@ -122,15 +125,22 @@ class Method:
     adapt: bool = False
     max_scale: float = 1.0
     flip_check: bool = True
+    check_half_level: bool = GtConfig.check_half_level  # the [gt] default
+
+    @property
+    def backend_key(self) -> tuple[str, bool, bool]:
+        return self.backend, self.flip_check, self.check_half_level
 
 
 def parse_method(spec: str) -> Method:
-    """'NAME[+adapt][@S][-noflip]' -> Method (module docstring)."""
+    """'NAME[+adapt][@S][-fullchecks][-noflip]' -> Method (module docstring)."""
     name, flip = (spec[: -len("-noflip")], False) if spec.endswith("-noflip") else (spec, True)
+    name, full = (name[: -len("-fullchecks")], True) if name.endswith("-fullchecks") else (name, GtConfig.check_half_level)
     name, _, scale = name.partition("@")
     name, plus, _ = name.partition("+adapt")
     backend = {"sgbm+wls": "sgbm", "sgbm-lr": "sgbm-raw"}.get(name, name)
-    return Method(spec, backend, own_check=name == "sgbm-lr", adapt=bool(plus), max_scale=float(scale or 1.0), flip_check=flip)
+    return Method(spec, backend, own_check=name == "sgbm-lr", adapt=bool(plus), max_scale=float(scale or 1.0), flip_check=flip,
+                  check_half_level=full)
 
 
 def make_backends(methods: list[Method]):
@@ -138,16 +148,16 @@ def make_backends(methods: list[Method]):
 
     made = {}
     for m in methods:
-        key = (m.backend, m.flip_check)
-        if key not in made:
-            made[key] = get_backend(m.backend, flip_check=m.flip_check and m.backend not in ("sgbm", "sgbm-raw"))
+        if m.backend_key not in made:
+            net = m.backend not in ("sgbm", "sgbm-raw")
+            made[m.backend_key] = get_backend(m.backend, flip_check=m.flip_check and net, check_half_level=m.check_half_level)
     return made
 
 
 def run_method(m: Method, backend, left, right, max_disp: int, row_align: bool, real: bool, adapt_synth: bool):
     """(dense disparity, trust mask, seconds, row offset) of one method on one pair, or None (an adapted
     method on a procedural pair without --adapt-synth)."""
-    from dcdp_capture.config import AdaptConfig, GtConfig
+    from dcdp_capture.config import AdaptConfig
     from dcdp_capture.gt.adapt import adapt_to_pair
     from dcdp_capture.gt.rectified import stereo_inputs, stereo_on
 
@@ -181,7 +191,7 @@ def run_methods(methods: list[Method], samples, shift: float, raw_shift: bool = 
             right = shift_vertically(s["right"], px)
             label = f"{px:g}" + ("" if align or not px else " raw")
             for m in methods:
-                res = run_method(m, backends[(m.backend, m.flip_check)], s["left"], right, s["max_disp"], align, real, adapt_synth)
+                res = run_method(m, backends[m.backend_key], s["left"], right, s["max_disp"], align, real, adapt_synth)
                 if res is None:
                     continue
                 disp, trusted, dt, offset = res
@@ -227,7 +237,8 @@ def markdown(summary):
     return "\n".join(lines)
 
 
-def speed_child(model: str, size: tuple[int, int], threads: int, confidence: bool, flip_check: bool = False) -> None:
+def speed_child(model: str, size: tuple[int, int], threads: int, confidence: bool, flip_check: bool = False,
+                check_half_level: bool = GtConfig.check_half_level) -> None:
     """Run one network or SGBM at ``size`` in this (fresh) process; print seconds and peak RSS as JSON."""
     import cv2
     import torch
@@ -245,30 +256,36 @@ def speed_child(model: str, size: tuple[int, int], threads: int, confidence: boo
 
         disp, _ = sgbm_disparity(left, right, max_disp, wls=model == "sgbm")
     else:
-        from dcdp_capture.stereo.checkpoint import load_model
+        from dcdp_capture.stereo.backends import network_backend
         from dcdp_capture.stereo.infer import predict
 
-        disp, _ = predict(load_model(model), left, right, max_disp, confidence=confidence, flip_check=flip_check)
+        net = network_backend(model, flip_check=flip_check, check_half_level=check_half_level)  # loading timed too, as before
+
+        disp, _ = predict(net.model, left, right, max_disp, confidence=confidence, flip_check=flip_check,
+                          check_iters=net.check_iters)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2  # ru_maxrss is in KiB on Linux
     print(json.dumps({"model": model, "size": list(size), "threads": threads, "confidence": confidence, "flip_check": flip_check,
-                      "max_disp": max_disp, "wall_s": wall, "cpu_s": cpu, "peak_rss_gb": peak_gb,
+                      "check_half_level": check_half_level, "max_disp": max_disp, "wall_s": wall, "cpu_s": cpu, "peak_rss_gb": peak_gb,
                       "rss_before_gb": rss0 / 1024**2, "finite": bool(np.isfinite(disp).all())}))
 
 
 def speed(models, size, threads):
     results = []
     for model in models:
-        # a network: disparity only, + left-right confidence, + the upside-down pass (what build-gt runs)
-        runs = ((False, False), (True, False), (True, True)) if model not in ("sgbm", "sgbm-raw") else ((False, False),)
-        for conf, flip in runs:
+        # a network: disparity only, + left-right confidence, + the upside-down pass (what build-gt runs), the
+        # last two with the check passes at the 1/2 level as well ([gt] check_half_level = true, the old default)
+        runs = (((False, False, False), (True, False, False), (True, True, False), (True, False, True), (True, True, True))
+                if model not in ("sgbm", "sgbm-raw") else ((False, False, False),))
+        for conf, flip, full in runs:
             cmd = [sys.executable, __file__, "--speed-child", model, "--size", f"{size[0]}x{size[1]}",
-                   "--threads", str(threads)] + (["--confidence"] if conf else []) + (["--flip-check"] if flip else [])
+                   "--threads", str(threads)] + (["--confidence"] if conf else []) + (["--flip-check"] if flip else []) \
+                + (["--full-checks"] if full else [])
             env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
             out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True).stdout
             results.append(json.loads(out.strip().splitlines()[-1]))
             r = results[-1]
-            print(f"  speed {model} {size[0]}x{size[1]} conf={conf}: {r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU, "
+            print(f"  speed {model} {size[0]}x{size[1]} conf={conf} flip={flip} full_checks={full}: {r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU, "
                   f"peak RSS {r['peak_rss_gb']:.2f} GB", file=sys.stderr)
     return results
 
@@ -293,10 +310,11 @@ def main() -> None:
     ap.add_argument("--speed-child", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--confidence", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--flip-check", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--full-checks", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
     size = tuple(int(v) for v in a.size.split("x"))
     if a.speed_child:
-        speed_child(a.speed_child, size, a.threads, a.confidence, a.flip_check)
+        speed_child(a.speed_child, size, a.threads, a.confidence, a.flip_check, a.full_checks)
         return
     import cv2
     import torch
@@ -321,7 +339,8 @@ def main() -> None:
     print(markdown(summary))
     for r in result.get("speed", []):
         print(f"\n{r['model']} at {r['size'][0]}x{r['size'][1]}, {r['threads']} threads, confidence={r['confidence']}: "
-              f"flip_check={r.get('flip_check', False)}: {r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU, peak RSS {r['peak_rss_gb']:.2f} GB", end="")
+              f"flip_check={r.get('flip_check', False)}, check_half_level={r.get('check_half_level', True)}: "
+              f"{r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU, peak RSS {r['peak_rss_gb']:.2f} GB", end="")
     print()
     if a.json:
         from dcdp_capture.fsutil import atomic_write_json

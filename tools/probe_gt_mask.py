@@ -98,9 +98,9 @@ def probe(session: Session, model: str, cache: Path, pairs: int | None, adapt: b
     add = lambda k, m: bins.__setitem__(k, bins.get(k, 0) + int(m.sum()))  # noqa: E731
     errs = []
     if model != "truth":  # one backend for every pair (loading and hashing the weights once)
-        from dcdp_capture.stereo.backends import get_backend
+        from dcdp_capture.gt.rectified import gt_backend
 
-        stereo = get_backend(model, flip_check=session.config.gt.flip_check)  # cached under its identity, not its file name
+        stereo = gt_backend(session.config.gt, model)  # cached under its identity, not its file name
         if adapt:  # the network fine-tuned on this session's pairs first (gt/adapt.py; cached in the session)
             from dcdp_capture.gt.adapt import adapt_backend
 

@@ -54,9 +54,8 @@ def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scal
     from ..config import AdaptConfig, GtConfig
     from ..fsutil import atomic_path, atomic_write_json, provenance
     from ..gt.adapt import adapt_to_pair
-    from ..gt.rectified import stereo_inputs, stereo_on
+    from ..gt.rectified import gt_backend, stereo_inputs, stereo_on
     from ..imageio import read_image, write_image
-    from ..stereo.backends import get_backend
     from ..stereo.plots import disparity_colour
 
     wanted = [p for p in (out, png, conf_path, mask_path) if p is not None]
@@ -74,7 +73,7 @@ def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scal
     if is_sgbm and (flip_check or adapt or iters):
         raise click.UsageError(f"--{'flip-check' if flip_check else 'adapt' if adapt else 'iters'} applies to the network, not to SGBM.")
     left_img, right_img = read_image(left), read_image(right)
-    backend = get_backend(model, device=device, iters=parse_iters(iters) if iters else None, flip_check=gt.flip_check and not is_sgbm)
+    backend = gt_backend(gt, model, device, iters=parse_iters(iters) if iters else None)
     t0 = time.time()
     inputs = stereo_inputs(left_img, right_img, gt, max_disp_px=max_disp)
     if adapt:

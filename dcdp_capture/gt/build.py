@@ -119,13 +119,13 @@ def _init_worker(root: str, model: str, device: str, backend: Any = None, thread
     import cv2
     import torch
 
-    from ..stereo.backends import get_backend
+    from .rectified import gt_backend
 
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
     session = Session(Path(root))
     if backend is None:
-        backend = get_backend(model, device, flip_check=session.config.gt.flip_check)
+        backend = gt_backend(session.config.gt, model, device)
     _WORKER.update(session=session, geometry=load_geometry(session), backend=backend, identity=backend.identity)
 
 
@@ -175,9 +175,9 @@ def build_session(
     calib = load_calibration(session)  # fail early and clearly if calibrate has not run
     if not (session.maps_path).is_file():
         raise SessionError(f"{session.out_dir / 'maps_full.npz'} is missing; run `dcdp calibrate {session.root}` first.")
-    from ..stereo.backends import get_backend
+    from .rectified import gt_backend
 
-    backend = get_backend(model, device, flip_check=cfg.gt.flip_check)  # e.g. no shipped weights: one sentence, first
+    backend = gt_backend(cfg.gt, model, device)  # e.g. no shipped weights: one sentence, first
     rejected = rejected_pairs(session)  # `dcdp annotate` rejections: left out of the shards, files kept
     ids = buildable_pairs(session, rejected)
     inventory = session.inventory()

@@ -23,9 +23,15 @@ import numpy as np
 
 from ..config import GtConfig
 from ..errors import DcdpError
-from ..stereo.backends import DisparityBackend
+from ..stereo.backends import DisparityBackend, get_backend
 from .confidence import confident_mask
 from .row_align import RowOffset, align_right_rows, measure_row_offset
+
+
+def gt_backend(gt: GtConfig, model: str | None = None, device: str = "cpu", iters: tuple[int, ...] | None = None) -> DisparityBackend:
+    """The backend ``gt`` describes: ``model`` (default [gt] stereo_model) with a network's checks
+    ([gt] flip_check, check_half_level), as build-gt and ``dcdp disparity`` run it."""
+    return get_backend(model or gt.stereo_model, device, iters, flip_check=gt.flip_check, check_half_level=gt.check_half_level)
 
 
 @dataclass(frozen=True)

@@ -77,6 +77,7 @@ class NetworkBackend:
     strip_pixels: float = 4e6
     iters: tuple[int, ...] | None = None  # (N8, N4[, N2]) refinement steps; None: the checkpoint's config
     flip_check: bool = False  # a third pass on the upside-down pair (infer.predict): mean disparity, stricter confidence
+    check_half_level: bool = True  # False: the check passes (left-right, upside-down) skip the 1/2 level
     model: Any = None  # a network in memory (an adapted copy); None: loaded from ``path``
     name: str = field(init=False)
     lr_sigma_px: float = field(default=1.0, init=False)  # confidence = exp(-|dL - dR| / lr_sigma_px); set from infer
@@ -95,7 +96,21 @@ class NetworkBackend:
     def identity(self) -> str:
         """What its results depend on: the weights' content, not their path (new shipped weights rebuild)."""
         steps = "" if self.iters is None else ":iters" + ",".join(map(str, self.iters))
-        return f"{self.model.cfg.name}:sha256:{self.weights_sha256}{steps}" + (":flip" if self.flip_check else "")
+        checks = (":flip" if self.flip_check else "") + ("" if self.check_iters is None else ":checks-no-half")
+        return f"{self.model.cfg.name}:sha256:{self.weights_sha256}{steps}{checks}"
+
+    @property
+    def has_half_level(self) -> bool:
+        return self.model.cfg.iters2 > 0 and (self.iters is None or len(self.iters) < 3 or self.iters[2] > 0)
+
+    @property
+    def check_iters(self) -> tuple[int, ...] | None:
+        """The check passes' refinement steps: None (the plain pass's), or those without the 1/2 level."""
+        if self.check_half_level or not self.has_half_level:
+            return None
+        cfg = self.model.cfg
+        n8, n4 = (self.iters or (cfg.iters8, cfg.iters4))[:2]
+        return (n8, n4, 0)
 
     @property
     def weights_sha256(self) -> str:
@@ -117,18 +132,20 @@ class NetworkBackend:
 
         _check_pair(left, right)
         disp, conf = predict(self.model, left, right, max_disp, device=self.device, strip_pixels=self.strip_pixels,
-                             iters=self.iters, flip_check=self.flip_check)
+                             iters=self.iters, flip_check=self.flip_check, check_iters=self.check_iters)
         return disp, conf
 
 
 def get_backend(
-    model: str = "shipped", device: str = "cpu", iters: tuple[int, ...] | None = None, flip_check: bool = False
+    model: str = "shipped", device: str = "cpu", iters: tuple[int, ...] | None = None, flip_check: bool = False,
+    check_half_level: bool = True,
 ) -> DisparityBackend:
     """``sgbm`` (SGBM + WLS), ``sgbm-raw`` (no WLS), ``shipped`` (bundled weights), a checkpoint path,
     or ``fused`` / ``fused:PATH`` (SGBM and that network together, stereo/fused.py).
 
     ``iters`` (N8, N4[, N2]): a network's refinement steps per level (None: its checkpoint's).
     ``flip_check``: a network's third, upside-down pass (infer.predict); SGBM ignores it.
+    ``check_half_level``: False runs a network's check passes without its 1/2 level (NetworkBackend).
     """
     if iters is not None and model in ("sgbm", "sgbm-raw"):
         raise DcdpError(f"refinement steps (--iters) apply to the network, not to '{model}'.")
@@ -139,11 +156,12 @@ def get_backend(
     if model == "fused" or model.startswith("fused:"):
         from .fused import FusedBackend
 
-        return FusedBackend(network_backend(model.partition(":")[2] or "shipped", device, iters, flip_check))
-    return network_backend(model, device, iters, flip_check)
+        return FusedBackend(network_backend(model.partition(":")[2] or "shipped", device, iters, flip_check, check_half_level))
+    return network_backend(model, device, iters, flip_check, check_half_level)
 
 
-def network_backend(model: str, device: str = "cpu", iters: tuple[int, ...] | None = None, flip_check: bool = False) -> NetworkBackend:
+def network_backend(model: str, device: str = "cpu", iters: tuple[int, ...] | None = None, flip_check: bool = False,
+                    check_half_level: bool = True) -> NetworkBackend:
     """``shipped`` or a checkpoint path -> the network backend."""
     if model == "shipped":
         path = shipped_weights()
@@ -152,5 +170,5 @@ def network_backend(model: str, device: str = "cpu", iters: tuple[int, ...] | No
                 "no trained stereo weights are bundled with this dcdp yet; use --stereo-model sgbm or a checkpoint PATH "
                 "(train one with `dcdp stereo train`)."
             )
-        return NetworkBackend(path, device, iters=iters, flip_check=flip_check)
-    return NetworkBackend(Path(model), device, iters=iters, flip_check=flip_check)
+        return NetworkBackend(path, device, iters=iters, flip_check=flip_check, check_half_level=check_half_level)
+    return NetworkBackend(Path(model), device, iters=iters, flip_check=flip_check, check_half_level=check_half_level)

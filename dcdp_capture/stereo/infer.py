@@ -8,19 +8,15 @@ away. Strips are blended linearly across the overlap.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from typing import Callable
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..devices import available_memory_bytes
 from .model import STRIDE, DcdpStereo, level_iters
+from .passes import run_passes
 
-# one pass's peak memory per pixel it holds: 2.16 GB of process for a 2000x1500 pass (2026-12-18, less the
-# ~0.3 GB the process holds before it), rounded up
-PASS_BYTES_PER_PIXEL = 700
 LR_SIGMA_PX = 1.0  # confidence = exp(-|left-right disagreement| / LR_SIGMA_PX), px of the input images
 
 
@@ -127,6 +123,7 @@ def predict(
     strip_pixels: float = 4e6,
     iters: tuple[int, ...] | None = None,
     flip_check: bool = False,
+    check_iters: tuple[int, ...] | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Disparity of a rectified pair with the network.
 
@@ -138,20 +135,26 @@ def predict(
     problem, other receptive fields); the disparity is the mean of the two, and the confidence
     counts the larger of the left-right and the two passes' disagreements: exp(-max(Δ_lr, Δ_flip) / σ).
     The passes are independent and run side by side on a CPU with threads to spare (:func:`run_passes`).
+    ``check_iters``: the refinement steps of the left-right and upside-down passes where they differ
+    from ``iters``: (8, 4, 0), without the 1/2 level, halves their cost ([gt] check_half_level;
+    measured in docs/build-gt.md: the ground truth unchanged within noise, a third less time).
     """
     model = cpu_layout(model.to(device).eval())
     max_disp = int(max_disp or model.cfg.max_disp)
     lt, rt = to_tensor(left).to(device), to_tensor(right).to(device)
 
-    def pass_(a: torch.Tensor, b: torch.Tensor) -> Callable[[], torch.Tensor]:
-        return lambda: predict_tensor(model, a, b, max_disp, strip_pixels=strip_pixels, iters=iters)
+    def pass_(a: torch.Tensor, b: torch.Tensor, steps: tuple[int, ...] | None = iters) -> Callable[[], torch.Tensor]:
+        return lambda: predict_tensor(model, a, b, max_disp, strip_pixels=strip_pixels, iters=steps)
+
+    check_cost = pass_cost(model, check_iters or iters) / pass_cost(model, iters)
 
     passes = {"left": pass_(lt, rt)}
     if flip_check:  # rows reversed
-        passes["upside_down"] = pass_(lt.flip(-2), rt.flip(-2))
+        passes["upside_down"] = pass_(lt.flip(-2), rt.flip(-2), check_iters or iters)
     if confidence:  # the right view's disparity is the left-referenced problem of the mirrored pair
-        passes["right"] = pass_(rt.flip(-1), lt.flip(-1))
-    out = run_passes(passes, lt.device, pass_pixels=min(float(lt.shape[-2] * lt.shape[-1]), strip_pixels))
+        passes["right"] = pass_(rt.flip(-1), lt.flip(-1), check_iters or iters)
+    out = run_passes(passes, lt.device, pass_pixels=min(float(lt.shape[-2] * lt.shape[-1]), strip_pixels),
+                     costs={"left": 1.0, "upside_down": check_cost, "right": check_cost})
     disp_np = _clean(out["left"], max_disp)
     flipped = _clean(out["upside_down"].flip(-2), max_disp) if flip_check else None
     conf = None
@@ -162,6 +165,13 @@ def predict(
     if flipped is not None:
         disp_np = ((disp_np + flipped) / 2).astype(np.float32)
     return disp_np, conf
+
+
+def pass_cost(model: DcdpStereo, iters: tuple[int, ...] | None) -> float:
+    """A pass's time relative to a whole one: the 1/2 level is half of it (5.1 s without it against
+    10.4 s, 2000x1500, two threads, 2026-12-18), the rest of the steps' counts matter less."""
+    skips_half = model.cfg.iters2 > 0 and iters is not None and len(iters) > 2 and iters[2] == 0
+    return 0.5 if skips_half else 1.0
 
 
 def cpu_layout(model: DcdpStereo) -> DcdpStereo:
@@ -175,32 +185,6 @@ def cpu_layout(model: DcdpStereo) -> DcdpStereo:
     if next(model.parameters()).device.type == "cpu":
         model.to(memory_format=torch.channels_last)
     return model
-
-
-def run_passes(passes: dict[str, Callable[[], torch.Tensor]], device: torch.device, pass_pixels: float) -> dict[str, torch.Tensor]:
-    """Run independent network passes; on a CPU with torch threads and memory to spare, side by side.
-
-    Passes on one thread each beat the same passes one after the other on two threads by 8-9 % at
-    2000x1500 (docs/build-gt.md): much of a pass is small convolutions and elementwise work that a
-    second intra-op thread speeds up less than a second pass does. The threads torch has are
-    shared out among the passes for their duration (at least one each, so three passes on two
-    cores share them). Each pass holds its own activations, PASS_BYTES_PER_PIXEL for each of the
-    ``pass_pixels`` it runs at once, so no more run together than the free memory holds.
-    """
-    threads = torch.get_num_threads()
-    side_by_side = len(passes) if device.type == "cpu" and threads >= 2 else 1
-    free = available_memory_bytes()
-    if free is not None:
-        side_by_side = min(side_by_side, max(1, int(free // (PASS_BYTES_PER_PIXEL * pass_pixels))))
-    if side_by_side < 2:
-        return {name: run() for name, run in passes.items()}
-    torch.set_num_threads(max(1, threads // side_by_side))
-    try:
-        with ThreadPoolExecutor(side_by_side, thread_name_prefix="dcdp-pass") as pool:
-            futures = {name: pool.submit(run) for name, run in passes.items()}
-            return {name: f.result() for name, f in futures.items()}
-    finally:
-        torch.set_num_threads(threads)
 
 
 def _clean(disp: torch.Tensor, max_disp: int) -> np.ndarray:

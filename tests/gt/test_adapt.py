@@ -11,9 +11,9 @@ import torch
 from dcdp_capture.config import AdaptConfig, dump_toml
 from dcdp_capture.gt.adapt import spread
 from dcdp_capture.gt.build import build_session
+from dcdp_capture.gt.rectified import gt_backend
 from dcdp_capture.session import Session
 from dcdp_capture.shards import ShardReader
-from dcdp_capture.stereo.backends import NetworkBackend, get_backend
 
 torch.set_num_threads(1)
 
@@ -41,8 +41,8 @@ def test_build_gt_adapts_once_and_records_the_weights(truth_session, run_cli):
     assert any("adapt: step 2/2" in line for line in said) and any("adapted (" in line for line in said)
     info = json.loads((adapted.parent / "adapt.json").read_text())
     assert info["pairs"] == ["0001"] and info["adapt"]["steps"] == 2 and 0 < info["proxy_share"][0] <= 1
-    identity = NetworkBackend(adapted).identity
-    assert first.stereo_identity == identity != get_backend("shipped").identity
+    identity = gt_backend(session.config.gt, str(adapted)).identity  # with the session's [gt] checks
+    assert first.stereo_identity == identity != gt_backend(session.config.gt, "shipped").identity
     with ShardReader(session.root / first.shards[0]) as r:
         assert r.attrs["stereo_identity"] == identity and r.attrs["stereo_adapted"] == first.stereo_adapted
         assert r.meta(0)["stereo_identity"] == identity

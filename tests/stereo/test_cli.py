@@ -57,11 +57,10 @@ def test_disparity_with_the_shipped_network(tmp_path, run_cli):
 
 
 def test_disparity_iters_reach_the_network(tmp_path, run_cli):
-    from dcdp_capture.stereo.backends import get_backend
-    from dcdp_capture.stereo.infer import predict
+    from dcdp_capture.config import GtConfig
+    from dcdp_capture.gt.rectified import gt_backend
 
     left, right = _pair_files(tmp_path)
-    model = get_backend("shipped").model  # trained: its 1/2 level changes the answer
     outs = {}
     for iters in ((2, 2, 2), (2, 2, 0)):
         text = ",".join(map(str, iters))
@@ -69,9 +68,9 @@ def test_disparity_iters_reach_the_network(tmp_path, run_cli):
         assert res.exit_code == 0, res.output
         assert json.loads(res.stdout)["iters"] == list(iters)
         outs[iters] = np.load(tmp_path / f"{text}.npy")
-        expected, _ = predict(model, read_image(left), read_image(right), 48, iters=iters, flip_check=True)  # [gt] flip_check
+        expected, _ = gt_backend(GtConfig(), iters=iters).disparity(read_image(left), read_image(right), 48)  # [gt] checks
         np.testing.assert_array_equal(outs[iters], expected)
-    assert np.abs(outs[(2, 2, 2)] - outs[(2, 2, 0)]).max() > 0.01
+    assert np.abs(outs[(2, 2, 2)] - outs[(2, 2, 0)]).max() > 0.01  # trained: its 1/2 level changes the answer
     res = run_cli("disparity", left, right, "--out", tmp_path / "s.npy", "--model", "sgbm", "--iters", "8,4")
     assert res.exit_code == 2 and "applies to the network" in res.output
     res = run_cli("disparity", left, right, "--out", tmp_path / "s.npy", "--iters", "8")
@@ -79,16 +78,19 @@ def test_disparity_iters_reach_the_network(tmp_path, run_cli):
 
 
 def test_disparity_flip_check_reaches_the_network(tmp_path, run_cli):
-    from dcdp_capture.stereo.backends import get_backend
-    from dcdp_capture.stereo.infer import predict
+    import dataclasses
+
+    from dcdp_capture.config import GtConfig
+    from dcdp_capture.gt.rectified import gt_backend
 
     left, right = _pair_files(tmp_path)
-    model = get_backend("shipped").model
     for flag, flip in (("--flip-check", True), ("--no-flip-check", False)):
         res = run_cli("disparity", left, right, "--out", tmp_path / f"{flip}.npy", "--max-disp", 48, flag, "--json")
         assert res.exit_code == 0, res.output
         assert json.loads(res.stdout)["flip_check"] is flip
-        expected, _ = predict(model, read_image(left), read_image(right), 48, flip_check=flip)
+        backend = gt_backend(dataclasses.replace(GtConfig(), flip_check=flip))
+        assert json.loads(res.stdout)["identity"] == backend.identity
+        expected, _ = backend.disparity(read_image(left), read_image(right), 48)
         np.testing.assert_array_equal(np.load(tmp_path / f"{flip}.npy"), expected)
     res = run_cli("disparity", left, right, "--out", tmp_path / "s.npy", "--model", "sgbm", "--flip-check")
     assert res.exit_code == 2 and "applies to the network" in res.output
@@ -130,15 +132,14 @@ def test_stereo_synth_then_train_from_the_folder(tmp_path, run_cli):
 
 def test_disparity_mask_is_build_gts_trust_rule(tmp_path, run_cli):
     from dcdp_capture.config import GtConfig
-    from dcdp_capture.gt.rectified import rectified_stereo
-    from dcdp_capture.stereo.backends import get_backend
+    from dcdp_capture.gt.rectified import gt_backend, rectified_stereo
 
     left, right = _pair_files(tmp_path)
     res = run_cli("disparity", left, right, "--out", tmp_path / "d.npy", "--mask", tmp_path / "m.npy", "--max-disp", 48, "--json")
     assert res.exit_code == 0, res.output
     mask = np.load(tmp_path / "m.npy")
     assert mask.shape == (64, 96) and mask.dtype == np.uint8 and set(np.unique(mask)) <= {0, 1}
-    expected = rectified_stereo(read_image(left), read_image(right), get_backend("shipped", flip_check=True), GtConfig(), max_disp_px=48)
+    expected = rectified_stereo(read_image(left), read_image(right), gt_backend(GtConfig()), GtConfig(), max_disp_px=48)
     np.testing.assert_array_equal(mask, expected.trusted.astype(np.uint8))
     np.testing.assert_array_equal(np.load(tmp_path / "d.npy"), expected.disparity)
     assert json.loads(res.stdout)["trusted_fraction"] == pytest.approx(expected.trusted_fraction, abs=1e-4)

@@ -71,6 +71,38 @@ def test_flip_check_averages_the_upside_down_pass_and_tightens_the_confidence():
     assert (c <= c0 + 1e-6).all() and (c < c0 - 1e-3).any()
 
 
+def test_check_passes_without_the_half_level():
+    """[gt] check_half_level = false: the plain pass as before, bit for bit; the left-right and the
+    upside-down passes with steps (N8, N4, 0); a backend identity of its own."""
+    from skimage.data import stereo_motorcycle
+
+    from dcdp_capture.stereo.backends import get_backend
+    from dcdp_capture.stereo.infer import LR_SIGMA_PX, predict_tensor
+
+    torch.set_num_threads(1)
+    left, right, _ = stereo_motorcycle()
+    left, right = left[200:296, 300:460], right[200:296, 300:460]
+    full = get_backend("shipped", check_half_level=True)
+    cheap, cheap_flip = (get_backend("shipped", check_half_level=False, flip_check=f) for f in (False, True))
+    assert cheap.identity == full.identity + ":checks-no-half" and cheap.check_iters == (8, 4, 0)
+    d0, c0 = full.disparity(left, right, 64)
+    d, c = cheap.disparity(left, right, 64)
+    assert np.array_equal(d, d0) and not np.allclose(c, c0)  # no flip check: only the confidence changes
+    lt, rt = to_tensor(left), to_tensor(right)
+
+    def cheap_pass(a, b):
+        return np.clip(predict_tensor(cheap.model, a, b, 64, iters=(8, 4, 0)).numpy(), 0, 64)  # (H, W)
+
+    dr = cheap_pass(rt.flip(-1), lt.flip(-1))[:, ::-1]
+    np.testing.assert_allclose(c, lr_confidence(d0, dr, LR_SIGMA_PX), atol=1e-5)
+    du = cheap_pass(lt.flip(-2), rt.flip(-2))[::-1]
+    df, cf = cheap_flip.disparity(left, right, 64)
+    np.testing.assert_allclose(df, (d0 + du) / 2, atol=1e-4)
+    np.testing.assert_allclose(cf, np.minimum(c, np.exp(-np.abs(d0 - du) / LR_SIGMA_PX)), atol=1e-5)
+    # steps that skip the 1/2 level already: nothing to drop, the same passes and identity
+    assert get_backend("shipped", iters=(8, 4, 0), check_half_level=False).check_iters is None
+
+
 def test_passes_run_side_by_side_on_the_threads_torch_has(monkeypatch):
     """With two or more torch threads the passes run concurrently, one thread each here, and give what
     they give one after the other; torch's thread count is restored afterwards."""
@@ -101,7 +133,9 @@ def test_passes_run_side_by_side_on_the_threads_torch_has(monkeypatch):
     for a, b in zip(sequential, side_by_side):
         np.testing.assert_allclose(a, b, atol=1e-5)
     # memory for one pass only: one after the other, on every thread
-    monkeypatch.setattr(infer, "available_memory_bytes", lambda: infer.PASS_BYTES_PER_PIXEL * 40 * 64 * 1.5)
+    from dcdp_capture.stereo import passes
+
+    monkeypatch.setattr(passes, "available_memory_bytes", lambda: passes.PASS_BYTES_PER_PIXEL * 40 * 64 * 1.5)
     seen.clear()
     torch.set_num_threads(2)
     try:
