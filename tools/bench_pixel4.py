@@ -62,8 +62,8 @@ def dense_shift(left: np.ndarray, right: np.ndarray, black: float, axis: str, ma
     return shift.T if axis == "y" else shift
 
 
-def _row(s: dict, a: dict) -> np.ndarray:
-    """Image row index: 'nearer towards the bottom', a scene-layout prior with no DP at all."""
+def _row(s: dict, a: dict, scale: float = 1.0) -> np.ndarray:
+    """Image row index: 'nearer towards the bottom', a scene-layout prior with no DP at all (at any scale)."""
     h, w = s["inv_depth"].shape
     return np.repeat(np.arange(h, dtype=np.float32)[:, None], w, 1)
 
@@ -85,8 +85,7 @@ def baselines(shard: Path, scale: float = 1.0) -> list[dict]:
         with ShardReader(shard) as r:
             for i in range(len(r)):
                 s = r.read(i)
-                pred = fn(s, r.attrs, scale) if fn is _shift else fn(s, r.attrs)
-                per.append(dp_metrics(pred, s["inv_depth"], s["mask"].astype(np.float32)))
+                per.append(dp_metrics(fn(s, r.attrs, scale), s["inv_depth"], s["mask"].astype(np.float32)))
         out.append({"model": name, "samples": len(per), "metrics": mean_metrics(per), "per_sample": per, "input_scale": scale})
     return out
 
