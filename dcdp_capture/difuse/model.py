@@ -118,18 +118,25 @@ class DPOnlyNet(nn.Module):
 MODELS: dict[str, type[nn.Module]] = {"difuse": DiFuseNet, "dp": DPOnlyNet, "rgb": RGBOnlyNet}
 
 
-def create_model(name: str = "difuse", **overrides) -> nn.Module:
-    """Build a variant by name with config overrides, e.g. ``create_model("dp", window=4)``."""
+def model_config(name: str = "difuse", **overrides) -> DiFuseConfig | DPNetConfig:
+    """The configuration ``create_model(name, **overrides)`` builds its network from (nothing is built)."""
     from ..errors import ConfigError
 
     if name in PRESETS:  # baselines and ablations: a base model with some switches set
         base, preset = PRESETS[name]
-        return create_model(base, **{**preset, **overrides})
+        return model_config(base, **{**preset, **overrides})
     if name == "dpnet":
-        return DPNet(DPNetConfig().replace(**overrides))
+        return DPNetConfig().replace(**overrides)
     if name not in MODELS:
         raise ConfigError(f"unknown model {name!r}; choose one of {', '.join(MODEL_NAMES)}.")
-    return MODELS[name](default_config(name, **overrides))
+    return default_config(name, **overrides)
+
+
+def create_model(name: str = "difuse", **overrides) -> nn.Module:
+    """Build a variant by name with config overrides, e.g. ``create_model("dp", window=4)``."""
+    config = model_config(name, **overrides)
+    base = PRESETS[name][0] if name in PRESETS else name
+    return DPNet(config) if base == "dpnet" else MODELS[base](config)
 
 
 def describe_model(name: str = "difuse", **overrides) -> dict:

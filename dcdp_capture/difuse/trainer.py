@@ -24,6 +24,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Subset
 
+from ..errors import ConfigError
 from ..fsutil import atomic_path, atomic_write_json, atomic_write_text, provenance
 from ..progress import Say, Steps
 from ..runs import check_continuation
@@ -33,7 +34,7 @@ from . import distributed as ddp
 from .checkpoint import init_from_stages, save_checkpoint
 from .losses import DeepSupervisionLoss, lam_schedule
 from .metrics import dp_metrics, mean_metrics
-from .model import create_model
+from .model import create_model, model_config
 from .results import TrainResult
 
 LOG_FIELDS = ("epoch", "step", "lr", "train_loss", "val_loss", "val_aiwe1", "val_aiwe2", "val_one_minus_srcc", "seconds")
@@ -71,6 +72,26 @@ class TrainConfig:
     init_dp: str | None = None  # CmTL joint stage: dp_encoder.* from this checkpoint (cmtl.py)
     init_rgb: str | None = None  # CmTL joint stage: rgb_encoder.* from this checkpoint
     rgb_pretrained: str | None = "cached"  # ImageNet init of an RGB encoder: PATH | cached | auto | none (pretrained.py)
+
+
+def defining(train_config: dict[str, Any]) -> dict[str, Any]:
+    """A run's settings as the continuation check compares them: ``model_overrides`` reduced to the
+    keys whose values differ from the model's own defaults, so that an override spelled out at its
+    default (CmTL's DP stage names the joint model's DP keys) is no change. Overrides this version
+    cannot read are compared as they are."""
+    out = dict(train_config)
+    if "model" in out and out.get("model_overrides"):
+        try:
+            base = dataclasses.asdict(model_config(out["model"]))
+            given = dataclasses.asdict(model_config(out["model"], **out["model_overrides"]))
+        except (ConfigError, TypeError):  # a key or value of another version: no reduction
+            return out
+        out["model_overrides"] = {k: v for k, v in given.items() if _plain(v) != _plain(base[k])}
+    return out
+
+
+def _plain(value: Any) -> Any:
+    return [_plain(v) for v in value] if isinstance(value, (list, tuple)) else value
 
 
 def model_inputs(batch: dict[str, torch.Tensor], model: torch.nn.Module, device: torch.device):
@@ -173,7 +194,8 @@ def train(data: list[Path], out_dir: Path, cfg: TrainConfig, progress: Say | Non
     start_epoch, step, best, rows = 0, 0, math.inf, []
     if last.exists():
         record = torch.load(last, map_location=device, weights_only=False)
-        check_continuation(out_dir, record.get("train_config", {}), dataclasses.asdict(cfg), FIXED, before=BEFORE, flags=FLAGS)
+        check_continuation(out_dir, defining(record.get("train_config", {})), defining(dataclasses.asdict(cfg)), FIXED,
+                           before=BEFORE, flags=FLAGS)
         model.load_state_dict(record["state_dict"])
         optimizer.load_state_dict(record["optimizer"])
         if amp and "scaler" in record:

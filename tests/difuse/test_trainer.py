@@ -76,6 +76,25 @@ def test_training_learns_checkpoints_and_resumes(tmp_path):
         train(data, run, TrainConfig(**{**cfg.__dict__, "epochs": 6, "lam_delay": 0.0}))
 
 
+def test_model_overrides_at_their_defaults_are_no_change(tmp_path):
+    """A DP-stage run made with no overrides continues when CmTL spells out the joint model's DP keys
+    (all at the DP model's defaults); a real change of the model is still refused."""
+    import dataclasses
+
+    from dcdp_capture.difuse.cmtl import DP_STAGE_KEYS
+    from dcdp_capture.difuse.model import model_config
+
+    torch.set_num_threads(1)
+    data = [write_shard(tmp_path / "a.h5", "s1", 4)]
+    cfg = TrainConfig(model="dp", crop_wh=(48, 32), epochs=1, batch_size=2, seed=0)
+    train(data, tmp_path / "dp", cfg)
+    joint = dataclasses.asdict(model_config("difuse"))
+    spelled = {k: joint[k] for k in DP_STAGE_KEYS if k not in ("dp_axis", "dp_sign")}
+    assert train(data, tmp_path / "dp", dataclasses.replace(cfg, epochs=2, model_overrides=spelled)).epochs_done == 2
+    with pytest.raises(DcdpError, match=r"model_overrides \{\} \(now \{'window': 4\}\)"):
+        train(data, tmp_path / "dp", dataclasses.replace(cfg, epochs=3, model_overrides={**spelled, "window": 4}))
+
+
 def test_confidence_weighs_the_loss(tmp_path):
     """Binary confidence as the loss weight trains exactly as the same shard masked where it is 0."""
     torch.set_num_threads(1)
