@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import shlex
 import sys
 import time
@@ -350,7 +351,9 @@ def main(argv=None) -> None:
             atomic_write_json(runs_path, runs)
             say(f"   {row} seed {seed}: test 1-SRCC {runs[-1]['test']['one_minus_srcc']:.4f} ({runs[-1]['seconds']:.0f} s)")
     runs = [r for r in runs if r["row"] in wanted and r["seed"] in a.seeds]
-    command = "nice -n 2 env OMP_NUM_THREADS=1 .venv/bin/python tools/run_paper_tables.py " + shlex.join(argv if argv is not None else sys.argv[1:])
+    threads = os.environ.get("OMP_NUM_THREADS")  # the environment it really ran in, not the recommended one
+    command = (f"OMP_NUM_THREADS={threads} " if threads else "") + ".venv/bin/python tools/run_paper_tables.py " + \
+        shlex.join(argv if argv is not None else sys.argv[1:])
     a.docs.mkdir(parents=True, exist_ok=True)
     for t in a.tables:
         figure(runs, t, a.docs / figure_name(a.tag, t))
