@@ -97,7 +97,7 @@ class GtConfig:
         True, "network: one more pass on the pair upside down; mean disparity, their disagreement counted like the left-right one"
     )
     check_half_level: bool = _opt(
-        False, "network: the check passes (left-right, upside-down) refine at 1/2 resolution too; false: a third less time"
+        False, "network: the check passes (left-right, upside-down) refine at 1/2 resolution too; false: a third less network time"
     )
     adapt: bool = _opt(
         False, "network: fine-tune a copy of the weights on this session's pairs first ([adapt], `dcdp stereo adapt`)"
