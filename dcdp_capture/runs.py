@@ -17,12 +17,12 @@ from typing import Any, Iterable, Mapping
 from .errors import DcdpError
 
 
-def _norm(value: Any) -> Any:
+def comparable(value: Any) -> Any:
     """Tuples and lists compare equal (a stored JSON list vs a config tuple)."""
     if isinstance(value, (list, tuple)):
-        return [_norm(v) for v in value]
+        return [comparable(v) for v in value]
     if isinstance(value, dict):
-        return {k: _norm(v) for k, v in value.items()}
+        return {k: comparable(v) for k, v in value.items()}
     return value
 
 
@@ -38,7 +38,7 @@ def changed_settings(stored: Mapping[str, Any], now: Mapping[str, Any], fixed: I
     for key in fixed:
         if key in stored or key in before:
             was = stored.get(key, before.get(key))
-            if _norm(was) != _norm(now[key]):
+            if comparable(was) != comparable(now[key]):
                 out.append(key)
     return out
 

@@ -40,10 +40,12 @@ def predict_scaled(model: torch.nn.Module, inputs: tuple[torch.Tensor | None, ..
         return model(*inputs)[0]
     shape = next(t.shape[-2:] for t in inputs if t is not None)
     size = (max(8, round(shape[0] * input_scale)), max(8, round(shape[1] * input_scale)))
-    mode = "area" if input_scale < 1 else "bilinear"
-    scaled = tuple(None if t is None else F.interpolate(t, size=size, mode=mode, **({} if mode == "area" else {"align_corners": False}))
-                   for t in inputs)
-    return F.interpolate(model(*scaled)[0], size=tuple(shape), mode="bilinear", align_corners=False)
+
+    def resize(t: torch.Tensor, hw, shrink: bool) -> torch.Tensor:
+        return F.interpolate(t, size=hw, mode="area") if shrink else F.interpolate(t, size=hw, mode="bilinear", align_corners=False)
+
+    scaled = tuple(None if t is None else resize(t, size, input_scale < 1) for t in inputs)
+    return resize(model(*scaled)[0], tuple(shape), False)
 
 
 @torch.no_grad()

@@ -27,7 +27,7 @@ from torch.utils.data import DataLoader, Subset
 from ..errors import ConfigError
 from ..fsutil import atomic_path, atomic_write_json, atomic_write_text, provenance
 from ..progress import Say, Steps
-from ..runs import check_continuation
+from ..runs import check_continuation, comparable
 from ..shards import ShardError
 from ..shards.dataset import ShardDataset
 from . import distributed as ddp
@@ -86,12 +86,8 @@ def defining(train_config: dict[str, Any]) -> dict[str, Any]:
             given = dataclasses.asdict(model_config(out["model"], **out["model_overrides"]))
         except (ConfigError, TypeError):  # a key or value of another version: no reduction
             return out
-        out["model_overrides"] = {k: v for k, v in given.items() if _plain(v) != _plain(base[k])}
+        out["model_overrides"] = {k: v for k, v in given.items() if comparable(v) != comparable(base[k])}
     return out
-
-
-def _plain(value: Any) -> Any:
-    return [_plain(v) for v in value] if isinstance(value, (list, tuple)) else value
 
 
 def model_inputs(batch: dict[str, torch.Tensor], model: torch.nn.Module, device: torch.device):

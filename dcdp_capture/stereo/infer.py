@@ -146,13 +146,14 @@ def predict(
     def pass_(a: torch.Tensor, b: torch.Tensor, steps: tuple[int, ...] | None = iters) -> Callable[[], torch.Tensor]:
         return lambda: predict_tensor(model, a, b, max_disp, strip_pixels=strip_pixels, iters=steps)
 
-    check_cost = pass_cost(model, check_iters or iters) / pass_cost(model, iters)
+    check_steps = check_iters or iters
+    check_cost = pass_cost(model, check_steps) / pass_cost(model, iters)
 
     passes = {"left": pass_(lt, rt)}
     if flip_check:  # rows reversed
-        passes["upside_down"] = pass_(lt.flip(-2), rt.flip(-2), check_iters or iters)
+        passes["upside_down"] = pass_(lt.flip(-2), rt.flip(-2), check_steps)
     if confidence:  # the right view's disparity is the left-referenced problem of the mirrored pair
-        passes["right"] = pass_(rt.flip(-1), lt.flip(-1), check_iters or iters)
+        passes["right"] = pass_(rt.flip(-1), lt.flip(-1), check_steps)
     out = run_passes(passes, lt.device, pass_pixels=min(float(lt.shape[-2] * lt.shape[-1]), strip_pixels),
                      costs={"left": 1.0, "upside_down": check_cost, "right": check_cost})
     disp_np = _clean(out["left"], max_disp)
