@@ -9,11 +9,18 @@ scene is cluttered; where both answer and agree, both are usually right. So, per
                                         better over a 9x9 window
     SGBM has no answer               -> the network's
 
-and the disagreement that build-gt's trust rule tests (gt/confidence.py, a px disagreement with
+then a 3x3 median of the fused map (``despeckle``), and the disagreement that build-gt's trust rule tests (gt/confidence.py, a px disagreement with
 ``lr_sigma_px``) is |d_sgbm - d_net| where they agree or SGBM won, the network's own (left-right,
 and the upside-down pass with the flip check) where the network won or SGBM had no answer. SGBM
 passing its check is no proof that it is right (on the simulator it often is not), hence the match
 cost; until 2026-12-18 SGBM won every disagreement (stereo.md has both rules' figures).
+
+Why the median: the rule picks between two sources pixel by pixel, so the fused map has 1-2 px steps
+where the source changes and SGBM's own speckle, which build-gt's edge rule (resample.py: a spread
+over 0.5 px under one output pixel marks a depth edge) reads as depth edges and drops. On the simulated
+pilots that cost fused about 1 point of kept share (the build with every disparity trusted had no value
+at 2.1 % of the truth's pixels, against 1.0 % for the network alone); the median halves the excess and
+lowers the real pairs' errors a little (2026-12-23, build-gt.md).
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ if TYPE_CHECKING:  # backends.get_backend builds this backend: no import back at
 
 CENSUS_RADIUS = 3  # 7x7 window: 48 neighbours, one uint64 code per pixel
 COST_WINDOW_PX = 9
+DESPECKLE_PX = 3  # median window of the fused map
 
 
 @dataclass
@@ -46,7 +54,7 @@ class FusedBackend:
     def identity(self) -> str:
         from .sgbm import REVISION
 
-        return f"fused:agree{self.agree_px:g}:census{CENSUS_RADIUS}w{COST_WINDOW_PX}:sgbm-r{REVISION}:{self.network.identity}"
+        return f"fused:agree{self.agree_px:g}:median{DESPECKLE_PX}:census{CENSUS_RADIUS}w{COST_WINDOW_PX}:sgbm-r{REVISION}:{self.network.identity}"
 
     def disparity(self, left: np.ndarray, right: np.ndarray, max_disp: int = 256) -> tuple[np.ndarray, np.ndarray]:
         from .adapt import proxy_labels
@@ -55,7 +63,8 @@ class FusedBackend:
         d_sgbm, answered = proxy_labels(left, right, max_disp)
         cost_sgbm, cost_net = census_costs(left, right, d_sgbm, d_net)
         sgbm_wins = cost_sgbm < cost_net
-        return fuse(d_net, c_net, d_sgbm, answered, sgbm_wins, self.agree_px, self.lr_sigma_px)
+        disp, conf = fuse(d_net, c_net, d_sgbm, answered, sgbm_wins, self.agree_px, self.lr_sigma_px)
+        return despeckle(disp), conf
 
 
 def fuse(
@@ -73,6 +82,12 @@ def fuse(
         own = -sigma_px * np.log(np.clip(c_net, 0.0, 1.0))  # inf where the network's check failed off-image
     delta = np.where(agree | sgbm_chosen, diff, own)
     return disp.astype(np.float32), np.exp(-delta / sigma_px).astype(np.float32)
+
+
+def despeckle(disp: np.ndarray, window_px: int = DESPECKLE_PX) -> np.ndarray:
+    """(H, W) float32 disparity -> its ``window_px`` median: isolated values and one-pixel seams between
+    the two sources go, edges between regions stay where they are."""
+    return cv2.medianBlur(np.ascontiguousarray(disp, np.float32), window_px)
 
 
 def census_transform(gray: np.ndarray, radius: int = CENSUS_RADIUS) -> np.ndarray:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dcdp_capture.stereo.backends import get_backend
-from dcdp_capture.stereo.fused import FusedBackend, census_costs, census_transform, fuse
+from dcdp_capture.stereo.fused import FusedBackend, census_costs, census_transform, despeckle, fuse
 
 
 def test_the_rule_takes_from_each_method_what_it_is_trusted_for():
@@ -55,9 +55,18 @@ def test_the_fused_backend_runs_both_and_names_both():
 
     b = get_backend("fused", flip_check=False)
     assert isinstance(b, FusedBackend) and b.lr_sigma_px == 1.0
-    assert b.identity.startswith("fused:agree2:census3w9:sgbm-r") and b.network.identity in b.identity
+    assert b.identity.startswith("fused:agree2:median3:census3w9:sgbm-r") and b.network.identity in b.identity
     p = render_pair(1, "planes", (128, 96), supersample=1, texel_size=64)
     disp, conf = b.disparity(p.left, p.right, 48)
     assert disp.shape == conf.shape == (96, 128) and np.isfinite(disp).all() and 0 <= conf.min() <= conf.max() <= 1
     err = np.abs(disp - p.disp)[p.nonocc]
     assert np.median(err) < 1.0
+
+
+def test_despeckle_removes_isolated_values_and_keeps_edges():
+    disp = np.full((9, 12), 10.0, np.float32)
+    disp[:, 6:] = 30.0  # a depth edge
+    disp[4, 2] = 12.0  # an isolated SGBM value inside the near plane
+    out = despeckle(disp)
+    assert out[4, 2] == 10.0
+    assert (out[:, :6] == 10.0).all() and (out[:, 6:] == 30.0).all()
