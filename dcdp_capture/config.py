@@ -92,6 +92,10 @@ class GtConfig:
     stereo_max_scale: float = _opt(
         1.0, "largest factor stereo_max_mpx may raise the stereo scale to (above 1 the pair is enlarged)", min_excl=0.0, max=4.0
     )
+    match_detail: bool = _opt(
+        False, "raise the stereo scale (up to 2x, within stereo_max_mpx) while the left view is sharper per pixel than the "
+        "stereo network's training data (docs/build-gt.md)"
+    )
     stereo_model: str = _opt("shipped", "disparity backend: shipped (bundled network), sgbm, or a checkpoint path")
     flip_check: bool = _opt(
         True, "network: one more pass on the pair upside down; mean disparity, their disagreement counted like the left-right one"
@@ -117,6 +121,18 @@ class GtConfig:
     min_texture: float = _opt(
         2.0, "local grey-level standard deviation (0-255) that makes a pixel textured (sgbm: needed everywhere)", min=0.0
     )
+
+
+# [gt] keys added after sessions were built, with the value that gives the results of before: a
+# pair's (and an adaptation's) key leaves them out at that value, so upgrading rebuilds nothing that
+# cannot have changed
+GT_ADDED_KEYS = {"match_detail": False}
+
+
+def gt_keyed(gt: GtConfig, keys: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """The [gt] settings (``keys``, default all) that go into a cache key: a later-added key at its old behaviour left out."""
+    keys = keys or tuple(f.name for f in dataclasses.fields(gt))
+    return {k: getattr(gt, k) for k in keys if not (k in GT_ADDED_KEYS and getattr(gt, k) == GT_ADDED_KEYS[k])}
 
 
 @dataclass(frozen=True)

@@ -126,3 +126,12 @@ def test_the_pdcapture_source_fills_what_the_config_does_not_set(tmp_path):
     assert cfg.phones.dp_left_glob == "*_left.pgm" and cfg.rig.image_width_px == 4032
     plain = config_from_dict({"board": {"cols": 9, "rows": 6, "square_mm": 25.0}})
     assert plain.dp.source == "files" and plain.dp.scale_xy == (0.5, 0.5)
+
+
+def test_a_later_added_gt_key_at_its_old_behaviour_stays_out_of_cache_keys():
+    from dcdp_capture.config import GT_ADDED_KEYS, GtConfig, gt_keyed
+
+    keyed = gt_keyed(GtConfig())
+    assert set(GT_ADDED_KEYS).isdisjoint(keyed) and "stereo_scale" in keyed  # pairs built before keep their keys
+    assert gt_keyed(GtConfig(match_detail=True))["match_detail"] is True  # the new behaviour rebuilds
+    assert gt_keyed(GtConfig(), ("stereo_scale", "match_detail")) == {"stereo_scale": 0.5}

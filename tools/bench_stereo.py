@@ -25,13 +25,18 @@ Methods (``--method``, repeatable; default sgbm+wls, sgbm-lr, shipped, fused)
   shipped, PATH, fused, fused:PATH
               the network / SGBM and the network together (stereo/fused.py); mask: the [gt] rules
   suffixes    +adapt (test-time adaptation on the pair itself first, [adapt] defaults; real
-              pairs only unless --adapt-synth), @S ([gt] stereo_max_scale = S), -noflip (no
+              pairs only unless --adapt-synth), @S ([gt] stereo_max_scale = S), @detail ([gt]
+              match_detail = true: the scale matched to the training renders' detail), -noflip (no
               upside-down pass), -fullchecks (the check passes with the 1/2 level, [gt]
               check_half_level = true: the default before 2026-12-23); both: -fullchecks-noflip
 
 Conditions: the pair as is, and with the right view shifted down by ``--shift`` px (2); both go
 through row alignment ([gt] row_align, on by default); ``--raw-shift`` adds the shifted pair with
 row alignment off.
+
+Each pair's left view is printed with its fine-octave share (gt/rectified.fine_octave_share) and the
+factor [gt] match_detail would enlarge it by; ``--detail-ref`` only measures the training renders' share
+(the reference, TRAINING_FINE_SHARE).
 
 Metrics: EPE (px), bad-1, bad-2 (% of pixels with error > 1 / 2 px) over every pixel with ground
 truth ("dense": the methods must answer everywhere) and over non-occluded pixels; the mask's
@@ -124,6 +129,7 @@ class Method:
     own_check: bool = False  # sgbm-lr: the mask is SGBM's own left-right check, not the [gt] rule
     adapt: bool = False
     max_scale: float = 1.0
+    match_detail: bool = False
     flip_check: bool = True
     check_half_level: bool = GtConfig.check_half_level  # the [gt] default
 
@@ -133,14 +139,15 @@ class Method:
 
 
 def parse_method(spec: str) -> Method:
-    """'NAME[+adapt][@S][-fullchecks][-noflip]' -> Method (module docstring)."""
+    """'NAME[+adapt][@S|@detail][-fullchecks][-noflip]' -> Method (module docstring)."""
     name, flip = (spec[: -len("-noflip")], False) if spec.endswith("-noflip") else (spec, True)
     name, full = (name[: -len("-fullchecks")], True) if name.endswith("-fullchecks") else (name, GtConfig.check_half_level)
     name, _, scale = name.partition("@")
     name, plus, _ = name.partition("+adapt")
     backend = {"sgbm+wls": "sgbm", "sgbm-lr": "sgbm-raw"}.get(name, name)
-    return Method(spec, backend, own_check=name == "sgbm-lr", adapt=bool(plus), max_scale=float(scale or 1.0), flip_check=flip,
-                  check_half_level=full)
+    detail = scale == "detail"
+    return Method(spec, backend, own_check=name == "sgbm-lr", adapt=bool(plus), max_scale=1.0 if detail else float(scale or 1.0),
+                  match_detail=detail, flip_check=flip, check_half_level=full)
 
 
 def make_backends(methods: list[Method]):
@@ -163,7 +170,7 @@ def run_method(m: Method, backend, left, right, max_disp: int, row_align: bool, 
 
     if m.adapt and not (real or adapt_synth):
         return None
-    gt = GtConfig(row_align=row_align, stereo_max_scale=m.max_scale)
+    gt = GtConfig(row_align=row_align, stereo_max_scale=m.max_scale, match_detail=m.match_detail)
     t0 = time.perf_counter()
     inputs = stereo_inputs(left, right, gt, max_disp_px=max_disp, row_align_scale=1.0)
     if m.adapt:
@@ -290,6 +297,25 @@ def speed(models, size, threads):
     return results
 
 
+# the renders that fix the reference: the six training families at the training render size, seeds no training used
+DETAIL_REF_FAMILIES = ("planes", "thin", "weak", "photo", "clutter", "flat")
+DETAIL_REF_SEED0, DETAIL_REF_COUNT, DETAIL_REF_SIZE = 2_000_000, 16, (480, 320)
+
+
+def detail_reference() -> None:
+    """Print the fine-octave share of the training families' renders and their mean (TRAINING_FINE_SHARE)."""
+    from dcdp_capture.gt.rectified import TRAINING_FINE_SHARE, fine_octave_share
+    from dcdp_capture.stereo.synth import render_pair
+
+    means = []
+    for fam in DETAIL_REF_FAMILIES:
+        v = [fine_octave_share(render_pair(DETAIL_REF_SEED0 + k, fam, DETAIL_REF_SIZE, supersample=2).left)
+             for k in range(DETAIL_REF_COUNT)]
+        means.append(float(np.mean(v)))
+        print(f"{fam:<8} {means[-1]:.4f} (min {min(v):.3f}, max {max(v):.3f}, {len(v)} renders)", flush=True)
+    print(f"mean {np.mean(means):.4f} (TRAINING_FINE_SHARE = {TRAINING_FINE_SHARE})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--method", action="append", default=[], help="method spec (repeatable; module docstring)")
@@ -307,6 +333,7 @@ def main() -> None:
     ap.add_argument("--size", default="2000x1500")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--json", default=None, help="write all results here")
+    ap.add_argument("--detail-ref", action="store_true", help="only: the training renders' fine-octave share (TRAINING_FINE_SHARE)")
     ap.add_argument("--speed-child", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--confidence", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--flip-check", action="store_true", help=argparse.SUPPRESS)
@@ -321,6 +348,9 @@ def main() -> None:
 
     torch.set_num_threads(a.threads)
     cv2.setNumThreads(a.threads)
+    if a.detail_ref:
+        detail_reference()
+        return
     specs = a.method or ["sgbm+wls", "sgbm-lr", "shipped", "fused"]
     methods = [parse_method(m) for m in specs + a.model]
     syn = tuple(int(v) for v in a.synth_size.split("x"))
@@ -331,9 +361,16 @@ def main() -> None:
     samples = [real[n]() for n in a.real.split(",") if n]
     samples = [s for s in samples if s is not None]
     samples += [load_synth(f, k, syn) for f in a.families.split(",") if f for k in range(a.count)]
+    details = {}
+    for s in samples:  # what [gt] match_detail sees: the left view at the stereo scale it would otherwise run at
+        from dcdp_capture.gt.rectified import detail_factor, fine_octave_share
+
+        details[s["name"]] = {"fine_share": round(fine_octave_share(s["left"]), 4), "detail_factor": detail_factor(s["left"])}
+        print(f"  {s['name']:<12} fine-octave share {details[s['name']]['fine_share']:.3f}, match_detail factor "
+              f"{details[s['name']]['detail_factor']:g}", file=sys.stderr)
     rows = run_methods(methods, samples, a.shift, raw_shift=a.raw_shift, adapt_synth=a.adapt_synth)
     summary = summarise(rows)
-    result = {"command": " ".join(sys.argv), "threads": a.threads, "summary": summary, "rows": rows}
+    result = {"command": " ".join(sys.argv), "threads": a.threads, "detail": details, "summary": summary, "rows": rows}
     if a.speed:
         result["speed"] = speed((["sgbm"] if not a.no_sgbm else []) + a.model, size, a.threads)
     print(markdown(summary))

@@ -27,6 +27,8 @@ from .options import SessionType, device_option, emit_json, force_option, json_o
               help="Take the [gt] and [adapt] settings from this session's session.toml (default: this version's defaults).")
 @click.option("--scale", type=click.FloatRange(0.05, 4.0), default=None,
               help="Run the stereo at this resolution factor (default: build-gt's rule, [gt] stereo_scale / stereo_max_mpx).")
+@click.option("--match-detail/--no-match-detail", default=None,
+              help="Raise the stereo scale (up to 2x) while LEFT is sharper per pixel than the network's training data ([gt] match_detail).")
 @click.option("--row-align/--no-row-align", default=None,
               help="Measure the pair's residual vertical offset and take it out of RIGHT first (default: [gt] row_align, on).")
 @click.option("--flip-check/--no-flip-check", default=None,
@@ -39,7 +41,7 @@ from .options import SessionType, device_option, emit_json, force_option, json_o
               help="Also write the confidence (.npy, float32 in [0, 1]).")
 @force_option
 @json_option
-def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scale, row_align, flip_check, device, iters,
+def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scale, match_detail, row_align, flip_check, device, iters,
               png, conf_path, force, as_json):
     """Dense disparity of the rectified pair LEFT RIGHT (left is the reference), as build-gt computes it.
 
@@ -64,9 +66,11 @@ def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scal
         return
     gt = session.config.gt if session is not None else GtConfig()
     adapt_cfg = session.config.adapt if session is not None else AdaptConfig()
-    overrides = {"row_align": row_align, "flip_check": flip_check}
-    if scale is not None:
-        overrides.update(stereo_scale=scale, stereo_max_mpx=0.0)
+    if scale is not None and match_detail:
+        raise click.UsageError("--scale and --match-detail both set the stereo scale; give one.")
+    overrides = {"row_align": row_align, "flip_check": flip_check, "match_detail": match_detail}
+    if scale is not None:  # the scale asked for, as given
+        overrides.update(stereo_scale=scale, stereo_max_mpx=0.0, match_detail=False)
     gt = dataclasses.replace(gt, **{k: v for k, v in overrides.items() if v is not None})
     model = model or gt.stereo_model
     is_sgbm = model in ("sgbm", "sgbm-raw")

@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import AdaptConfig, GtConfig
+from ..config import AdaptConfig, GtConfig, gt_keyed
 from ..errors import SessionError
 from ..fsutil import atomic_write_json, provenance, sha256_file
 from ..imageio import read_rgb8
@@ -32,7 +32,7 @@ from .pair import load_geometry
 from .rectified import StereoInputs, stereo_inputs
 
 # the [gt] keys that change what the network is adapted on
-GT_KEYS = ("stereo_scale", "stereo_max_mpx", "stereo_max_scale", "row_align", "row_align_min_px", "min_depth_m")
+GT_KEYS = ("stereo_scale", "stereo_max_mpx", "stereo_max_scale", "match_detail", "row_align", "row_align_min_px", "min_depth_m")
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,7 @@ def _adapt_key(session: Session, base: NetworkBackend, ids: list[str], cfg: Adap
         "pairs": files,
         "calibration": sha256_file(session.calibration_path),
         "adapt": dataclasses.asdict(cfg),
-        "gt": {k: getattr(gt, k) for k in GT_KEYS},
+        "gt": gt_keyed(gt, GT_KEYS),
     }
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
 
@@ -134,7 +134,7 @@ def adapt_session(
     model = adapt(copy.deepcopy(base.model), pairs, cfg, max_disp=inputs.max_disp, device=base.device,
                   state_path=folder / "state.pt", progress=say)
     info = {"key": key, "base": base.identity, "pairs": chosen, "adapt": dataclasses.asdict(cfg),
-            "gt": {k: getattr(gt, k) for k in GT_KEYS}, "stereo_scale": inputs.scale, "max_disp_small_px": inputs.max_disp,
+            "gt": gt_keyed(gt, GT_KEYS), "stereo_scale": inputs.scale, "max_disp_small_px": inputs.max_disp,
             "proxy_share": [round(float(p.valid.mean()), 4) for p in pairs], "seconds": round(time.time() - t0, 1)}
     save_checkpoint(path, model, adapted=info, provenance=provenance({"calibration": session.calibration_path}))
     atomic_write_json(folder / "adapt.json", {**info, "provenance": provenance()})

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..calib.calibration import StereoCalibration
 from ..calib.session_stage import load_calibration
-from ..config import differs_from_defaults
+from ..config import differs_from_defaults, gt_keyed
 from ..errors import DcdpError, SessionError
 from ..fsutil import atomic_path, provenance, sha256_file
 from ..locks import writes_session
@@ -50,7 +50,7 @@ def pair_key(session: Session, pair_id: str, method: str, model: str) -> str:
         "calibration": sha256_file(session.calibration_path),
         "method": method,
         "model": model,
-        "gt": dataclasses.asdict(session.config.gt),
+        "gt": gt_keyed(session.config.gt),
         "dp": _dp_keyed(session.config.dp),
     }
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()

@@ -70,6 +70,56 @@ def stereo_scale(gt: GtConfig, rect_size: tuple[int, int]) -> float:
     return s
 
 
+# The share of the gradient energy in the finest octave (fine_octave_share) of the stereo network's
+# training images: the mean over 16 renders of each of its six families at 480x320 (seeds from 2,000,000;
+# `python tools/bench_stereo.py --detail-ref`, 2026-12-23: 0.5588, the families 0.507-0.583).
+TRAINING_FINE_SHARE = 0.5588
+DETAIL_FACTORS = (1.0, 1.25, 1.5, 1.75, 2.0)
+
+
+def fine_octave_share(img: np.ndarray) -> float:
+    """How much of an image's detail sits at the pixel scale: the share of its gradient energy (Sobel)
+    that one octave of blur removes, 1 - E|grad pyrUp(pyrDown(g))|^2 / E|grad g|^2 (0 for a flat image).
+
+    Contrast-free, so it compares a real pair with the synthetic training renders: a sharp photo is
+    0.7-0.8, the training families ~0.56, a soft rendering ~0.5.
+    """
+    g = (cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if img.ndim == 3 else img).astype(np.float32)
+    h, w = (g.shape[0] // 2) * 2, (g.shape[1] // 2) * 2
+    g = g[:h, :w]
+
+    def energy(a: np.ndarray) -> float:
+        return float(np.mean(cv2.Sobel(a, cv2.CV_32F, 1, 0) ** 2 + cv2.Sobel(a, cv2.CV_32F, 0, 1) ** 2))
+
+    full = energy(g)
+    return 0.0 if full <= 0 else 1.0 - energy(cv2.pyrUp(cv2.pyrDown(g))) / full
+
+
+def detail_factor(img: np.ndarray, reference: float = TRAINING_FINE_SHARE) -> float:
+    """The smallest of DETAIL_FACTORS by which enlarging ``img`` (as to_stereo_scale does) brings its
+    fine-octave share down to ``reference``; the largest when none does."""
+    gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if img.ndim == 3 else img
+    for f in DETAIL_FACTORS:
+        if fine_octave_share(to_stereo_scale(gray, f)) <= reference:
+            return f
+    return DETAIL_FACTORS[-1]
+
+
+def detail_scale(gt: GtConfig, rect_left: np.ndarray, scale: float) -> float:
+    """``scale`` raised by the left view's detail factor ([gt] match_detail), within ``stereo_max_mpx``.
+
+    Why: the network's features have the pixel scale of its training renders; a pair sharper per
+    pixel than those loses its thin structures (on the real Middlebury pairs the network at 2x errs a
+    third less), while enlarging a softer one only blurs it further (the simulated pilots lose at 1.56x).
+    """
+    factor = detail_factor(to_stereo_scale(rect_left, scale))
+    s = scale * factor
+    if gt.stereo_max_mpx > 0:
+        h, w = rect_left.shape[:2]
+        s = min(s, max(scale, math.sqrt(gt.stereo_max_mpx * 1e6 / (w * h))))
+    return max(scale, s)
+
+
 def upsample_disparity(disp_small: np.ndarray, size: tuple[int, int], scale: float) -> np.ndarray:
     """Back to full rectified resolution (w, h): positions by the pixel-centre rule, values / scale.
 
@@ -123,6 +173,8 @@ def stereo_inputs(
         row_offset = measure_row_offset(rect_left, rect_right, gt.row_align_min_px, scale=row_align_scale)
         rect_right = align_right_rows(rect_right, row_offset)
     s = stereo_scale(gt, size)
+    if gt.match_detail:
+        s = detail_scale(gt, rect_left, s)
     max_disp = max(16, int(math.ceil(max_disp_px * s / 16.0)) * 16)
     return StereoInputs(to_stereo_scale(rect_left, s), to_stereo_scale(rect_right, s), s, max_disp, size, row_offset)
 

@@ -8,7 +8,16 @@ import pytest
 
 from dcdp_capture.config import GtConfig
 from dcdp_capture.errors import DcdpError
-from dcdp_capture.gt.rectified import rectified_stereo, stereo_inputs, stereo_scale
+from dcdp_capture.gt.rectified import (
+    DETAIL_FACTORS,
+    TRAINING_FINE_SHARE,
+    detail_factor,
+    fine_octave_share,
+    rectified_stereo,
+    stereo_inputs,
+    stereo_scale,
+    to_stereo_scale,
+)
 
 
 class ConstantBackend:
@@ -49,6 +58,42 @@ def test_the_scale_is_raised_up_to_stereo_max_scale_within_the_pixel_budget():
     assert stereo_scale(gt, (741, 500)) == 2.0
     assert stereo_scale(gt, (2000, 1500)) == 1.0 and stereo_scale(gt, (4000, 3000)) == 0.5
     assert stereo_scale(GtConfig(), (741, 500)) == 1.0  # the default: never enlarged
+
+
+def test_the_fine_octave_share_measures_detail_per_pixel_not_contrast():
+    rng = np.random.default_rng(0)
+    noise = rng.uniform(0, 255, (96, 128)).astype(np.float32)
+    assert fine_octave_share(np.full((32, 32), 7.0, np.float32)) == 0.0  # no gradient at all
+    blurred = [fine_octave_share(cv2.GaussianBlur(noise, (0, 0), s)) for s in (1.0, 2.0)]
+    assert fine_octave_share(noise) > 0.9 > blurred[0] > blurred[1]  # pixel noise, then ever softer
+    assert fine_octave_share(0.25 * noise + 40) == pytest.approx(fine_octave_share(noise), abs=1e-5)
+    enlarged = cv2.resize(noise, None, fx=2, fy=2, interpolation=cv2.INTER_CUBIC)
+    assert fine_octave_share(enlarged) < fine_octave_share(noise)  # enlarging moves detail to coarser octaves
+
+
+def test_the_detail_factor_enlarges_sharp_views_only():
+    from skimage.data import stereo_motorcycle
+
+    sharp = stereo_motorcycle()[0]  # a real photo, sharper per pixel than the training renders
+    assert fine_octave_share(sharp) > TRAINING_FINE_SHARE
+    assert detail_factor(sharp) == DETAIL_FACTORS[-1]
+    soft = cv2.GaussianBlur(sharp, (0, 0), 1.5)
+    assert fine_octave_share(soft) < TRAINING_FINE_SHARE and detail_factor(soft) == 1.0
+    gray = cv2.cvtColor(sharp, cv2.COLOR_RGB2GRAY)
+    assert detail_factor(sharp, reference=fine_octave_share(to_stereo_scale(gray, 1.5))) == 1.5  # the smallest that reaches it
+
+
+def test_match_detail_raises_the_scale_within_the_pixel_budget():
+    from skimage.data import stereo_motorcycle
+
+    left = stereo_motorcycle()[0]  # 741x500, 0.37 MP
+    assert stereo_inputs(left, left, GtConfig(row_align=False), max_disp_px=32).scale == 1.0
+    on = GtConfig(row_align=False, match_detail=True)
+    assert stereo_inputs(left, left, on, max_disp_px=32).scale == 2.0
+    budget = GtConfig(row_align=False, match_detail=True, stereo_max_mpx=0.37 * 2.25)  # room for 1.5x, not 2x
+    assert stereo_inputs(left, left, budget, max_disp_px=32).scale == pytest.approx(1.5, abs=0.01)
+    soft = cv2.GaussianBlur(left, (0, 0), 1.5)
+    assert stereo_inputs(soft, soft, on, max_disp_px=32).scale == 1.0  # already softer than the training renders
 
 
 def test_rows_are_aligned_before_the_backend_sees_the_pair():
