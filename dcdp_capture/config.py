@@ -86,14 +86,14 @@ class GtConfig:
         0.5, "smallest resolution factor at which the stereo runs (raised toward 1 by stereo_max_mpx)", min_excl=0.0, max=1.0
     )
     stereo_max_mpx: float = _opt(
-        3.0, "stereo image size (megapixels) up to which stereo_scale is raised, at most to stereo_max_scale; 0 = never",
+        3.0, "stereo image size (megapixels) up to which stereo_scale is raised (stereo_max_scale, match_detail); 0 = never",
         min=0.0,
     )
     stereo_max_scale: float = _opt(
         1.0, "largest factor stereo_max_mpx may raise the stereo scale to (above 1 the pair is enlarged)", min_excl=0.0, max=4.0
     )
     match_detail: bool = _opt(
-        False, "raise the stereo scale (up to 2x, within stereo_max_mpx) while the left view is sharper per pixel than the "
+        True, "raise the stereo scale (up to 2x, within stereo_max_mpx) while the left view is sharper per pixel than the "
         "stereo network's training data (docs/build-gt.md)"
     )
     stereo_model: str = _opt("shipped", "disparity backend: shipped (bundled network), sgbm, or a checkpoint path")

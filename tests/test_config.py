@@ -131,7 +131,7 @@ def test_the_pdcapture_source_fills_what_the_config_does_not_set(tmp_path):
 def test_a_later_added_gt_key_at_its_old_behaviour_stays_out_of_cache_keys():
     from dcdp_capture.config import GT_ADDED_KEYS, GtConfig, gt_keyed
 
-    keyed = gt_keyed(GtConfig())
-    assert set(GT_ADDED_KEYS).isdisjoint(keyed) and "stereo_scale" in keyed  # pairs built before keep their keys
-    assert gt_keyed(GtConfig(match_detail=True))["match_detail"] is True  # the new behaviour rebuilds
-    assert gt_keyed(GtConfig(), ("stereo_scale", "match_detail")) == {"stereo_scale": 0.5}
+    old = GtConfig(**GT_ADDED_KEYS)  # every added key at the behaviour of before it existed
+    assert set(GT_ADDED_KEYS).isdisjoint(gt_keyed(old)) and "stereo_scale" in gt_keyed(old)  # pairs built before keep their keys
+    assert gt_keyed(GtConfig())["match_detail"] is True  # the new default rebuilds
+    assert gt_keyed(old, ("stereo_scale", "match_detail")) == {"stereo_scale": 0.5}

@@ -28,7 +28,8 @@ from .options import SessionType, device_option, emit_json, force_option, json_o
 @click.option("--scale", type=click.FloatRange(0.05, 4.0), default=None,
               help="Run the stereo at this resolution factor (default: build-gt's rule, [gt] stereo_scale / stereo_max_mpx).")
 @click.option("--match-detail/--no-match-detail", default=None,
-              help="Raise the stereo scale (up to 2x) while LEFT is sharper per pixel than the network's training data ([gt] match_detail).")
+              help="Raise the stereo scale (up to 2x) while LEFT is sharper per pixel than the network's training data "
+              "(default: [gt] match_detail, on).")
 @click.option("--row-align/--no-row-align", default=None,
               help="Measure the pair's residual vertical offset and take it out of RIGHT first (default: [gt] row_align, on).")
 @click.option("--flip-check/--no-flip-check", default=None,
@@ -66,7 +67,7 @@ def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scal
         return
     gt = session.config.gt if session is not None else GtConfig()
     adapt_cfg = session.config.adapt if session is not None else AdaptConfig()
-    if scale is not None and match_detail:
+    if scale is not None and match_detail:  # only when asked for by name: it is on by default
         raise click.UsageError("--scale and --match-detail both set the stereo scale; give one.")
     overrides = {"row_align": row_align, "flip_check": flip_check, "match_detail": match_detail}
     if scale is not None:  # the scale asked for, as given

@@ -106,18 +106,19 @@ def detail_factor(img: np.ndarray, reference: float = TRAINING_FINE_SHARE) -> fl
 
 
 def detail_scale(gt: GtConfig, rect_left: np.ndarray, scale: float) -> float:
-    """``scale`` raised by the left view's detail factor ([gt] match_detail), within ``stereo_max_mpx``.
+    """``scale`` raised by the left view's detail factor ([gt] match_detail), within ``stereo_max_mpx`` (0: not raised).
 
     Why: the network's features have the pixel scale of its training renders; a pair sharper per
     pixel than those loses its thin structures (on the real Middlebury pairs the network at 2x errs a
     third less), while enlarging a softer one only blurs it further (the simulated pilots lose at 1.56x).
     """
-    factor = detail_factor(to_stereo_scale(rect_left, scale))
-    s = scale * factor
-    if gt.stereo_max_mpx > 0:
-        h, w = rect_left.shape[:2]
-        s = min(s, max(scale, math.sqrt(gt.stereo_max_mpx * 1e6 / (w * h))))
-    return max(scale, s)
+    if gt.stereo_max_mpx <= 0:  # 0 MP: the scale is stereo_scale, raised by neither rule
+        return scale
+    h, w = rect_left.shape[:2]
+    cap = math.sqrt(gt.stereo_max_mpx * 1e6 / (w * h))
+    if cap <= scale:  # no room in the budget (a 12 MP session at 0.5): not worth measuring
+        return scale
+    return max(scale, min(scale * detail_factor(to_stereo_scale(rect_left, scale)), cap))
 
 
 def upsample_disparity(disp_small: np.ndarray, size: tuple[int, int], scale: float) -> np.ndarray:

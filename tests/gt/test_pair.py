@@ -50,7 +50,7 @@ def inputs(user_mask=None) -> PairInputs:
 @pytest.mark.parametrize("method", ["exact", "sign"])
 def test_a_constant_disparity_gives_a_fronto_parallel_plane(method):
     d = 5.0
-    gt = GtConfig(crop_px=8, backproject=method, row_align=False, min_texture=0.0)
+    gt = GtConfig(crop_px=8, backproject=method, row_align=False, min_texture=0.0, match_detail=False)  # the scale fixed
     result = ground_truth(inputs(), ideal_geometry(), ConstantBackend(d), gt)
     s = result.sample
     assert s["rgb"].shape == (H // 2 - 8, W // 2 - 8, 3) and s["dp_left"].shape == (H // 2 - 8, W // 2 - 8)

@@ -87,13 +87,16 @@ def test_match_detail_raises_the_scale_within_the_pixel_budget():
     from skimage.data import stereo_motorcycle
 
     left = stereo_motorcycle()[0]  # 741x500, 0.37 MP
-    assert stereo_inputs(left, left, GtConfig(row_align=False), max_disp_px=32).scale == 1.0
-    on = GtConfig(row_align=False, match_detail=True)
+    assert stereo_inputs(left, left, GtConfig(row_align=False, match_detail=False), max_disp_px=32).scale == 1.0
+    on = GtConfig(row_align=False)  # the default since 2026-12-23
+    assert on.match_detail
     assert stereo_inputs(left, left, on, max_disp_px=32).scale == 2.0
     budget = GtConfig(row_align=False, match_detail=True, stereo_max_mpx=0.37 * 2.25)  # room for 1.5x, not 2x
     assert stereo_inputs(left, left, budget, max_disp_px=32).scale == pytest.approx(1.5, abs=0.01)
     soft = cv2.GaussianBlur(left, (0, 0), 1.5)
     assert stereo_inputs(soft, soft, on, max_disp_px=32).scale == 1.0  # already softer than the training renders
+    fixed = GtConfig(row_align=False, stereo_max_mpx=0.0)  # 0 MP: no raise of either kind
+    assert stereo_inputs(left, left, fixed, max_disp_px=32).scale == fixed.stereo_scale
 
 
 def test_rows_are_aligned_before_the_backend_sees_the_pair():
@@ -103,16 +106,17 @@ def test_rows_are_aligned_before_the_backend_sees_the_pair():
     M = np.array([[1.0, 0.0, -6.0], [0.0, 1.0, 2.0]])  # 6 px disparity, right view 2 px lower
     right = cv2.warpAffine(left, M, (left.shape[1], left.shape[0]), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     backend = ConstantBackend(6.0)
-    inputs = stereo_inputs(left, right, GtConfig(), max_disp_px=32, row_align_scale=1.0)
+    gt = GtConfig(match_detail=False)  # the constant backend's 6 px hold at 1x only
+    inputs = stereo_inputs(left, right, gt, max_disp_px=32, row_align_scale=1.0)
     assert inputs.row_offset.applied and inputs.row_offset.coef[0] == pytest.approx(-2.0, abs=0.1)
-    out = rectified_stereo(left, right, backend, GtConfig(), max_disp_px=32, row_align_scale=1.0)
+    out = rectified_stereo(left, right, backend, gt, max_disp_px=32, row_align_scale=1.0)
     seen_right = backend.seen[0][1]
     unshifted = np.array([[1.0, 0.0, -6.0], [0.0, 1.0, 0.0]])
     expect = cv2.warpAffine(left, unshifted, (left.shape[1], left.shape[0]), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     inner = (slice(20, -20), slice(20, -20))
     assert np.abs(seen_right[inner].astype(float) - expect[inner]).mean() < 3.0  # rows back in place
     assert out.row_offset.applied
-    off = stereo_inputs(left, right, GtConfig(row_align=False), max_disp_px=32)
+    off = stereo_inputs(left, right, GtConfig(row_align=False, match_detail=False), max_disp_px=32)
     assert off.row_offset is None and np.array_equal(off.right, right)
 
 
