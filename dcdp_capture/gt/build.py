@@ -144,6 +144,7 @@ def _process(pair_id: str, method: str, key: str) -> dict[str, Any]:
     entry = session.manifest().pairs("scenes").get(pair_id, {})
     meta = {k: entry[k] for k in ("focus_m", "sync_offset_ms", "captured", "source", "flags", "exif") if k in entry}
     meta["stereo_identity"] = _WORKER["identity"]  # which weights built this pair (adapted ones included)
+    meta["stereo_scale"] = result.stereo.scale  # per pair since [gt] match_detail: at which resolution they ran
     row_offset = result.stereo.row_offset.as_dict() if result.stereo.row_offset else None
     if row_offset is not None:
         meta["row_offset"] = row_offset  # what row alignment measured and did (goes into the shard)

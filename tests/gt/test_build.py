@@ -127,7 +127,9 @@ def test_row_alignment_rescues_sgbm_on_a_misaligned_rig(tmp_path):
     on = evaluate_shards_against_truth(session, [session.root / p for p in aligned.shards])
     with ShardReader(session.root / aligned.shards[0]) as r:
         offsets = [r.meta(i)["row_offset"] for i in range(len(r))]
+        scales = [r.meta(i)["stereo_scale"] for i in range(len(r))]  # per pair ([gt] match_detail may raise it)
     assert all(o["row_offset_applied"] and abs(abs(o["row_offset_px"]) - 2.0) < 0.5 for o in offsets)
+    assert all(1.0 <= s <= 2.0 for s in scales)  # 640x480: the 3 MP budget lets it run at its own size or above
     cfg = session.config
     session.config_path.write_text(dump_toml(dataclasses.replace(cfg, gt=dataclasses.replace(cfg.gt, row_align=False))))
     plain = build_session(Session(session.root), model="sgbm")
