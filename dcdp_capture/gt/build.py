@@ -149,7 +149,16 @@ def _process(pair_id: str, method: str, key: str) -> dict[str, Any]:
     if row_offset is not None:
         meta["row_offset"] = row_offset  # what row alignment measured and did (goes into the shard)
     _save_pair(_pair_path(session, pair_id), key, result, meta)
-    return {"pair_id": pair_id, "valid_fraction": result.valid_fraction, "row_offset": row_offset}
+    return {"pair_id": pair_id, "valid_fraction": result.valid_fraction, "row_offset": row_offset,
+            "stereo_scale": result.stereo.scale, "scale_raised": result.stereo.scale > _size_rule_scale(session, result.stereo)}
+
+
+def _size_rule_scale(session: Session, stereo: Any) -> float:
+    """The stereo scale the size rule alone gives this pair's rectified grid (what [gt] match_detail may raise)."""
+    from .rectified import stereo_scale
+
+    h, w = stereo.disparity.shape
+    return stereo_scale(session.config.gt, (w, h))
 
 
 @writes_session("build-gt")
@@ -259,7 +268,9 @@ def _collect(results, total: int, failures: dict[str, str], say: Say) -> None:
             else:
                 ro = res.get("row_offset") or {}
                 aligned = f", rows aligned (offset RMS {ro['row_offset_rms_px']:.2f} px)" if ro.get("row_offset_applied") else ""
-                steps.done(f"  [{n}/{total}] pair {res['pair_id']}: {100 * res['valid_fraction']:.1f}% of pixels with ground truth{aligned}")
+                raised = f", stereo at {res['stereo_scale']:g}x (detail)" if res.get("scale_raised") else ""
+                steps.done(f"  [{n}/{total}] pair {res['pair_id']}: {100 * res['valid_fraction']:.1f}% of pixels with ground truth"
+                           f"{aligned}{raised}")
 
 
 def _shard_attrs(session: Session, calib: StereoCalibration, K_out: np.ndarray, method: str, stereo: dict[str, str],
