@@ -25,8 +25,10 @@ Methods (``--method``, repeatable; default sgbm+wls, sgbm-lr, shipped, fused)
   shipped, PATH, fused, fused:PATH
               the network / SGBM and the network together (stereo/fused.py); mask: the [gt] rules
   suffixes    +adapt (test-time adaptation on the pair itself first, [adapt] defaults; real
-              pairs only unless --adapt-synth), @S ([gt] stereo_max_scale = S), @detail ([gt]
-              match_detail = true: the scale matched to the training renders' detail), -noflip (no
+              pairs only unless --adapt-synth), @S ([gt] stereo_max_scale = S and match_detail
+              off: @1 is the fixed 1x of the rows before 2026-12-23 22:00 UTC), @detail ([gt]
+              match_detail on, the default since: the scale matched to the training renders'
+              detail; no suffix = the [gt] defaults), -noflip (no
               upside-down pass), -fullchecks (the check passes with the 1/2 level, [gt]
               check_half_level = true: the default before 2026-12-23); both: -fullchecks-noflip
 
@@ -129,7 +131,7 @@ class Method:
     own_check: bool = False  # sgbm-lr: the mask is SGBM's own left-right check, not the [gt] rule
     adapt: bool = False
     max_scale: float = 1.0
-    match_detail: bool = False
+    match_detail: bool = GtConfig.match_detail  # the [gt] default
     flip_check: bool = True
     check_half_level: bool = GtConfig.check_half_level  # the [gt] default
 
@@ -145,9 +147,11 @@ def parse_method(spec: str) -> Method:
     name, _, scale = name.partition("@")
     name, plus, _ = name.partition("+adapt")
     backend = {"sgbm+wls": "sgbm", "sgbm-lr": "sgbm-raw"}.get(name, name)
-    detail = scale == "detail"
-    return Method(spec, backend, own_check=name == "sgbm-lr", adapt=bool(plus), max_scale=1.0 if detail else float(scale or 1.0),
-                  match_detail=detail, flip_check=flip, check_half_level=full)
+    # no suffix: the [gt] defaults; @detail: the detail rule named; @S: the size rule alone, up to S
+    detail = GtConfig.match_detail if not scale else scale == "detail"
+    max_scale = float(scale) if scale and scale != "detail" else 1.0
+    return Method(spec, backend, own_check=name == "sgbm-lr", adapt=bool(plus), max_scale=max_scale, match_detail=detail,
+                  flip_check=flip, check_half_level=full)
 
 
 def make_backends(methods: list[Method]):
@@ -172,7 +176,8 @@ def run_method(m: Method, backend, left, right, max_disp: int, row_align: bool, 
         return None
     gt = GtConfig(row_align=row_align, stereo_max_scale=m.max_scale, match_detail=m.match_detail)
     t0 = time.perf_counter()
-    inputs = stereo_inputs(left, right, gt, max_disp_px=max_disp, row_align_scale=1.0)
+    inputs = stereo_inputs(left, right, gt, max_disp_px=max_disp, row_align_scale=1.0,
+                           learned=m.backend not in ("sgbm", "sgbm-raw"))
     if m.adapt:
         backend = adapt_to_pair(backend, inputs, AdaptConfig())
     out = stereo_on(inputs, backend, gt)

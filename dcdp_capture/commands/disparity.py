@@ -75,12 +75,13 @@ def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scal
     gt = dataclasses.replace(gt, **{k: v for k, v in overrides.items() if v is not None})
     model = model or gt.stereo_model
     is_sgbm = model in ("sgbm", "sgbm-raw")
-    if is_sgbm and (flip_check or adapt or iters):
-        raise click.UsageError(f"--{'flip-check' if flip_check else 'adapt' if adapt else 'iters'} applies to the network, not to SGBM.")
+    if is_sgbm and (flip_check or adapt or iters or match_detail):
+        named = "flip-check" if flip_check else "adapt" if adapt else "iters" if iters else "match-detail"
+        raise click.UsageError(f"--{named} applies to the network, not to SGBM.")
     left_img, right_img = read_image(left), read_image(right)
     backend = gt_backend(gt, model, device, iters=parse_iters(iters) if iters else None)
     t0 = time.time()
-    inputs = stereo_inputs(left_img, right_img, gt, max_disp_px=max_disp)
+    inputs = stereo_inputs(left_img, right_img, gt, max_disp_px=max_disp, learned=not is_sgbm)
     if adapt:
         backend = adapt_to_pair(backend, inputs, adapt_cfg, progress=progress)
     result = stereo_on(inputs, backend, gt)

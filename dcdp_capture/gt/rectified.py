@@ -23,7 +23,7 @@ import numpy as np
 
 from ..config import GtConfig
 from ..errors import DcdpError
-from ..stereo.backends import DisparityBackend, get_backend
+from ..stereo.backends import DisparityBackend, SgbmBackend, get_backend
 from .confidence import confident_mask
 from .row_align import RowOffset, align_right_rows, measure_row_offset
 
@@ -50,6 +50,11 @@ class RectifiedStereo:
     @property
     def trusted_fraction(self) -> float:
         return float(self.trusted.mean())
+
+
+def is_learned(backend: DisparityBackend) -> bool:
+    """Whether the backend is a network (or has one: fused), whose training renders [gt] match_detail matches."""
+    return not isinstance(backend, SgbmBackend)
 
 
 def stereo_scale(gt: GtConfig, rect_size: tuple[int, int]) -> float:
@@ -158,12 +163,15 @@ class StereoInputs:
 
 
 def stereo_inputs(
-    rect_left: np.ndarray, rect_right: np.ndarray, gt: GtConfig, *, max_disp_px: float, row_align_scale: float = 0.5
+    rect_left: np.ndarray, rect_right: np.ndarray, gt: GtConfig, *, max_disp_px: float, row_align_scale: float = 0.5,
+    learned: bool = True,
 ) -> StereoInputs:
     """Row alignment ([gt] row_align) and the stereo scale, as build-gt applies them to a rectified pair.
 
     ``max_disp_px``: the largest disparity to search, in full-resolution px (the search at the stereo
     scale is a multiple of 16 covering it). ``row_align_scale``: resolution of the row-offset matching.
+    ``learned``: the backend is a network, so [gt] match_detail applies (it matches the network's
+    training renders; SGBM runs at the size rule's scale: enlarged, it only loses).
     """
     if rect_left.shape[:2] != rect_right.shape[:2]:
         h, w = rect_left.shape[:2]
@@ -174,7 +182,7 @@ def stereo_inputs(
         row_offset = measure_row_offset(rect_left, rect_right, gt.row_align_min_px, scale=row_align_scale)
         rect_right = align_right_rows(rect_right, row_offset)
     s = stereo_scale(gt, size)
-    if gt.match_detail:
+    if gt.match_detail and learned:
         s = detail_scale(gt, rect_left, s)
     max_disp = max(16, int(math.ceil(max_disp_px * s / 16.0)) * 16)
     return StereoInputs(to_stereo_scale(rect_left, s), to_stereo_scale(rect_right, s), s, max_disp, size, row_offset)
@@ -191,8 +199,9 @@ def rectified_stereo(
 ) -> RectifiedStereo:
     """Disparity and trust mask of a rectified pair (H, W[, 3]) by build-gt's rules (module docstring);
     arguments as :func:`stereo_inputs`."""
-    return stereo_on(stereo_inputs(rect_left, rect_right, gt, max_disp_px=max_disp_px, row_align_scale=row_align_scale),
-                     backend, gt)
+    inputs = stereo_inputs(rect_left, rect_right, gt, max_disp_px=max_disp_px, row_align_scale=row_align_scale,
+                           learned=is_learned(backend))
+    return stereo_on(inputs, backend, gt)
 
 
 def stereo_on(inputs: StereoInputs, backend: DisparityBackend, gt: GtConfig) -> RectifiedStereo:

@@ -9,8 +9,8 @@ scene is cluttered; where both answer and agree, both are usually right. So, per
                                         better over a 9x9 window
     SGBM has no answer               -> the network's
 
-then a 3x3 median of the fused map (``despeckle``), and the disagreement that build-gt's trust rule tests (gt/confidence.py, a px disagreement with
-``lr_sigma_px``) is |d_sgbm - d_net| where they agree or SGBM won, the network's own (left-right,
+then a 3x3 median of the fused map (``despeckle``); the disagreement that build-gt's trust rule tests
+(gt/confidence.py, a px disagreement with ``lr_sigma_px``) is |d_sgbm - d_net| where they agree or SGBM won, the network's own (left-right,
 and the upside-down pass with the flip check) where the network won or SGBM had no answer. SGBM
 passing its check is no proof that it is right (on the simulator it often is not), hence the match
 cost; until 2026-12-18 SGBM won every disagreement (stereo.md has both rules' figures).

@@ -13,6 +13,7 @@ from dcdp_capture.gt.rectified import (
     TRAINING_FINE_SHARE,
     detail_factor,
     fine_octave_share,
+    is_learned,
     rectified_stereo,
     stereo_inputs,
     stereo_scale,
@@ -97,6 +98,10 @@ def test_match_detail_raises_the_scale_within_the_pixel_budget():
     assert stereo_inputs(soft, soft, on, max_disp_px=32).scale == 1.0  # already softer than the training renders
     fixed = GtConfig(row_align=False, stereo_max_mpx=0.0)  # 0 MP: no raise of either kind
     assert stereo_inputs(left, left, fixed, max_disp_px=32).scale == fixed.stereo_scale
+    assert stereo_inputs(left, left, on, max_disp_px=32, learned=False).scale == 1.0  # SGBM: not its training data
+    from dcdp_capture.stereo.backends import SgbmBackend
+
+    assert not is_learned(SgbmBackend()) and is_learned(ConstantBackend(1.0))
 
 
 def test_rows_are_aligned_before_the_backend_sees_the_pair():

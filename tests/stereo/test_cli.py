@@ -172,6 +172,8 @@ def test_disparity_scale_and_match_detail_exclude_each_other(tmp_path, run_cli):
     left, right = _pair_files(tmp_path)
     res = run_cli("disparity", left, right, "--out", tmp_path / "x.npy", "--model", "sgbm", "--scale", 1, "--match-detail")
     assert res.exit_code == 2 and "give one" in res.output and "Traceback" not in res.output
-    res = run_cli("disparity", left, right, "--out", tmp_path / "x.npy", "--model", "sgbm", "--max-disp", 48, "--match-detail", "--json")
+    res = run_cli("disparity", left, right, "--out", tmp_path / "x.npy", "--model", "sgbm", "--match-detail")
+    assert res.exit_code == 2 and "applies to the network" in res.output  # it matches the network's training renders
+    res = run_cli("disparity", left, right, "--out", tmp_path / "x.npy", "--max-disp", 48, "--match-detail", "--json")
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["stereo_scale"] >= 1.0
