@@ -26,7 +26,7 @@ Methods (``--method``, repeatable; default sgbm+wls, sgbm-lr, shipped, fused)
               the network / SGBM and the network together (stereo/fused.py); mask: the [gt] rules
   suffixes    +adapt (test-time adaptation on the pair itself first, [adapt] defaults; real
               pairs only unless --adapt-synth), @S ([gt] stereo_max_scale = S and match_detail
-              off: @1 is the fixed 1x of the rows before 2026-12-23 22:00 UTC), @detail ([gt]
+              off: @1 is the fixed 1x of the rows before 2026-12-23 21:58 UTC), @detail ([gt]
               match_detail on, the default since: the scale matched to the training renders'
               detail; no suffix = the [gt] defaults), -noflip (no
               upside-down pass), -fullchecks (the check passes with the 1/2 level, [gt]
