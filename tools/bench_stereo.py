@@ -170,14 +170,13 @@ def run_method(m: Method, backend, left, right, max_disp: int, row_align: bool, 
     method on a procedural pair without --adapt-synth)."""
     from dcdp_capture.config import AdaptConfig
     from dcdp_capture.gt.adapt import adapt_to_pair
-    from dcdp_capture.gt.rectified import stereo_inputs, stereo_on
+    from dcdp_capture.gt.rectified import is_learned, stereo_inputs, stereo_on
 
     if m.adapt and not (real or adapt_synth):
         return None
     gt = GtConfig(row_align=row_align, stereo_max_scale=m.max_scale, match_detail=m.match_detail)
     t0 = time.perf_counter()
-    inputs = stereo_inputs(left, right, gt, max_disp_px=max_disp, row_align_scale=1.0,
-                           learned=m.backend not in ("sgbm", "sgbm-raw"))
+    inputs = stereo_inputs(left, right, gt, max_disp_px=max_disp, row_align_scale=1.0, learned=is_learned(backend))
     if m.adapt:
         backend = adapt_to_pair(backend, inputs, AdaptConfig())
     out = stereo_on(inputs, backend, gt)
@@ -366,10 +365,10 @@ def main() -> None:
     samples = [real[n]() for n in a.real.split(",") if n]
     samples = [s for s in samples if s is not None]
     samples += [load_synth(f, k, syn) for f in a.families.split(",") if f for k in range(a.count)]
+    from dcdp_capture.gt.rectified import detail_factor, fine_octave_share
+
     details = {}
     for s in samples:  # what [gt] match_detail sees: the left view at the stereo scale it would otherwise run at
-        from dcdp_capture.gt.rectified import detail_factor, fine_octave_share
-
         details[s["name"]] = {"fine_share": round(fine_octave_share(s["left"]), 4), "detail_factor": detail_factor(s["left"])}
         print(f"  {s['name']:<12} fine-octave share {details[s['name']]['fine_share']:.3f}, match_detail factor "
               f"{details[s['name']]['detail_factor']:g}", file=sys.stderr)

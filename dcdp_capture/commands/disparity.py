@@ -57,7 +57,7 @@ def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scal
     from ..config import AdaptConfig, GtConfig
     from ..fsutil import atomic_path, atomic_write_json, provenance
     from ..gt.adapt import adapt_to_pair
-    from ..gt.rectified import gt_backend, stereo_inputs, stereo_on
+    from ..gt.rectified import gt_backend, is_learned, stereo_inputs, stereo_on
     from ..imageio import read_image, write_image
     from ..stereo.plots import disparity_colour
 
@@ -81,7 +81,7 @@ def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scal
     left_img, right_img = read_image(left), read_image(right)
     backend = gt_backend(gt, model, device, iters=parse_iters(iters) if iters else None)
     t0 = time.time()
-    inputs = stereo_inputs(left_img, right_img, gt, max_disp_px=max_disp, learned=not is_sgbm)
+    inputs = stereo_inputs(left_img, right_img, gt, max_disp_px=max_disp, learned=is_learned(backend))
     if adapt:
         backend = adapt_to_pair(backend, inputs, adapt_cfg, progress=progress)
     result = stereo_on(inputs, backend, gt)
