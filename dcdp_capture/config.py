@@ -96,7 +96,10 @@ class GtConfig:
         True, "raise the stereo scale (up to 2x, within stereo_max_mpx) while the left view is sharper per pixel than the "
         "stereo network's training data (docs/build-gt.md)"
     )
-    stereo_model: str = _opt("shipped", "disparity backend: shipped (bundled network), sgbm, or a checkpoint path")
+    stereo_model: str = _opt(
+        "fused", "disparity backend: fused (SGBM and the bundled network, each where it is trusted), shipped (the network "
+        "alone), sgbm, a checkpoint path or fused:PATH"
+    )
     flip_check: bool = _opt(
         True, "network: one more pass on the pair upside down; mean disparity, their disagreement counted like the left-right one"
     )

@@ -31,7 +31,7 @@ class DemoConfig:
     workers: int = 2
     train_epochs: int = 2
     train_crop_wh: tuple[int, int] = (128, 96)
-    stereo_model: str = "shipped"  # build-gt's default backend (the bundled network); "sgbm" is the classical one
+    stereo_model: str = GtConfig.stereo_model  # build-gt's default backend (fused: SGBM and the bundled network)
 
 
 def demo_session_config(cfg: DemoConfig) -> SessionConfig:

@@ -17,7 +17,7 @@ def test_demo_runs_every_stage_and_resumes(run_cli, tmp_path):
     assert list(stages) == ["capture", "calibrate", "rectify", "build-gt", "train", "eval"]
     assert stages["calibrate"]["baseline_error_pct"] < 1.0  # against the simulator's true baseline
     assert stages["build-gt"]["built"] == 3
-    assert stages["build-gt"]["stereo_model"] == "shipped"  # build-gt's default backend, the bundled network
+    assert stages["build-gt"]["stereo_model"] == "fused"  # build-gt's default backend: SGBM and the bundled network
     assert stages["build-gt"]["vs_truth"]["median_px"] < 0.5  # docs/demo.md: ~0.1 px; a loose, honest bound
     metrics = json.loads((out / "session" / "out" / "eval" / "metrics.json").read_text())
     assert set(metrics["metrics"]) == {"aiwe1", "aiwe2", "one_minus_srcc"}

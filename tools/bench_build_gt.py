@@ -173,7 +173,7 @@ def built_zone_scores(session: Session, no_match: dict[str, np.ndarray]) -> dict
 
 
 def model_label(model: str) -> str:
-    return {"sgbm": "sgbm", "shipped": "network"}.get(model, f"network:{Path(model).stem}")
+    return {"sgbm": "sgbm", "shipped": "network", "fused": "fused"}.get(model, f"network:{Path(model).stem}")
 
 
 def bench_accuracy(cache: Path, size, pairs: int, views: int, seed: int, k1: float,
@@ -380,13 +380,13 @@ def main() -> int:
     ap.add_argument("--skip-speed", action="store_true", help="accuracy and DataLoader only")
     ap.add_argument("--phone-pairs", type=int, default=1, help="12 MP pairs for the exact-vs-sign check (0: skip)")
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "dcdp_bench_build_gt")
-    ap.add_argument("--model", default="shipped,sgbm",
-                    help="stereo backends for the accuracy part, comma-separated: shipped, sgbm or a checkpoint path")
-    ap.add_argument("--speed-model", default="sgbm,shipped", help="stereo backends for the build-time part, comma-separated")
+    ap.add_argument("--model", default="fused,shipped,sgbm",
+                    help="stereo backends for the accuracy part, comma-separated: fused, shipped, sgbm or a checkpoint path")
+    ap.add_argument("--speed-model", default="sgbm,fused", help="stereo backends for the build-time part, comma-separated")
     ap.add_argument("--speed-only", action="store_true", help="the build-time part alone")
     ap.add_argument("--json", type=Path, help="also write the results here")
     ap.add_argument("--profile", action="store_true", help="only: one 12 MP pair's stages under cProfile (--profile-model), beside SGBM")
-    ap.add_argument("--profile-model", default="shipped")
+    ap.add_argument("--profile-model", default="fused")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="--profile: override a [gt] key")
     ap.add_argument("--workers-12mp", type=int, default=0, metavar="N", help="only: build N 12 MP pairs with 1 and with 2 workers")
     args = ap.parse_args()

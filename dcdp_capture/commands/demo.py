@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from ..config import GtConfig
 from .options import emit_json, json_option, progress, size_option
 
 
@@ -18,8 +19,9 @@ from .options import emit_json, json_option, progress, size_option
 @click.option("--seed", default=0, show_default=True, help="Seed of the simulated rig and scenes.")
 @click.option("--train-epochs", default=2, show_default=True, type=click.IntRange(1, 1000), help="Epochs of the tiny DiFuse-Net run.")
 @click.option("--workers", default=2, show_default=True, type=click.IntRange(1, 64), help="Processes for the parallel stages.")
-@click.option("--stereo-model", default="shipped", show_default=True,
-              help="build-gt's disparity backend: shipped (the bundled network), sgbm, or a checkpoint PATH.")
+@click.option("--stereo-model", default=GtConfig.stereo_model, show_default=True,
+              help="build-gt's disparity backend: fused (SGBM and the bundled network), shipped (the network alone), sgbm, "
+                   "or a checkpoint PATH.")
 @json_option
 def demo(out_dir: Path, size: tuple[int, int], calib_views: int, pairs: int, seed: int, train_epochs: int, workers: int,
          stereo_model: str, as_json: bool) -> None:

@@ -17,7 +17,7 @@ from .options import SessionType, device_option, emit_json, force_option, json_o
               help="Disparity .npy: float32 (H, W), px, x_right = x_left - d.")
 @click.option("--stereo-model", "--model", "model", default=None,
               help="'shipped' (bundled weights), 'fused' (SGBM and the network), 'sgbm' (SGBM + WLS), 'sgbm-raw', "
-                   "a checkpoint PATH or 'fused:PATH' (default: [gt] stereo_model, shipped).")
+                   "a checkpoint PATH or 'fused:PATH' (default: [gt] stereo_model, fused).")
 @click.option("--max-disp", default=256, show_default=True, type=click.IntRange(8), help="Largest disparity searched (px of LEFT).")
 @click.option("--mask", "mask_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Also write the trust mask build-gt's [gt] rules give this pair (.npy, uint8 (H, W), 1 = trusted).")
@@ -56,7 +56,7 @@ def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scal
 
     from ..config import AdaptConfig, GtConfig
     from ..fsutil import atomic_path, atomic_write_json, provenance
-    from ..gt.adapt import adapt_to_pair
+    from ..gt.adapt import adapt_to_pair, network_of
     from ..gt.rectified import gt_backend, is_learned, stereo_inputs, stereo_on
     from ..imageio import read_image, write_image
     from ..stereo.plots import disparity_colour
@@ -98,7 +98,7 @@ def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scal
     if png is not None:
         write_image(png, disparity_colour(disp, max_disp=None))
     h, w = disp.shape
-    steps = getattr(backend, "iters", None)  # None: the checkpoint's own counts (and for SGBM)
+    steps = getattr(network_of(backend), "iters", None)  # None: the checkpoint's own counts (and for SGBM)
     ro = result.row_offset
     info = {"out": str(out), "model": backend.name, "identity": backend.identity, "size": [w, h], "max_disp": max_disp,
             "stereo_scale": result.scale, "iters": list(steps) if steps else None, "flip_check": gt.flip_check and not is_sgbm,

@@ -16,19 +16,10 @@ Texture is the local grey-level standard deviation over ``window_px`` at the ste
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from ..config import GtConfig
-
-
-def texture_strength(gray: np.ndarray, window_px: int = 7) -> np.ndarray:
-    """(H, W) local standard deviation of a grey image in [0, 255] units."""
-    g = gray.astype(np.float32)
-    k = (window_px, window_px)
-    mean = cv2.boxFilter(g, -1, k)
-    sq = cv2.boxFilter(g * g, -1, k)
-    return np.sqrt(np.maximum(sq - mean * mean, 0.0))
+from ..stereo.texture import grey, texture_strength
 
 
 def lr_disagreement_px(confidence: np.ndarray, sigma_px: float, scale: float) -> np.ndarray:
@@ -53,8 +44,7 @@ def confident_mask(
     backend's disagreement scale (None: its confidence is not a px disagreement, see the module doc).
     The soft confidence (stored with each sample) is the backend's, damped where texture is weak.
     """
-    gray = rectified_left if rectified_left.ndim == 2 else cv2.cvtColor(rectified_left, cv2.COLOR_RGB2GRAY)
-    texture = texture_strength(gray, window_px)
+    texture = texture_strength(grey(rectified_left), window_px)
     textured = texture >= gt.min_texture
     conf = np.clip(backend_confidence, 0.0, 1.0) * np.clip(texture / max(gt.min_texture, 1e-6), 0.0, 1.0)
     if lr_sigma_px is None:

@@ -30,8 +30,9 @@ from .row_align import RowOffset, align_right_rows, measure_row_offset
 
 def gt_backend(gt: GtConfig, model: str | None = None, device: str = "cpu", iters: tuple[int, ...] | None = None) -> DisparityBackend:
     """The backend ``gt`` describes: ``model`` (default [gt] stereo_model) with a network's checks
-    ([gt] flip_check, check_half_level), as build-gt and ``dcdp disparity`` run it."""
-    return get_backend(model or gt.stereo_model, device, iters, flip_check=gt.flip_check, check_half_level=gt.check_half_level)
+    ([gt] flip_check, check_half_level; fused's min_texture), as build-gt and ``dcdp disparity`` run it."""
+    return get_backend(model or gt.stereo_model, device, iters, flip_check=gt.flip_check, check_half_level=gt.check_half_level,
+                       min_texture=gt.min_texture)
 
 
 @dataclass(frozen=True)

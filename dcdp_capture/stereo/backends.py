@@ -138,7 +138,7 @@ class NetworkBackend:
 
 def get_backend(
     model: str = "shipped", device: str = "cpu", iters: tuple[int, ...] | None = None, flip_check: bool = False,
-    check_half_level: bool = True,
+    check_half_level: bool = True, min_texture: float | None = None,
 ) -> DisparityBackend:
     """``sgbm`` (SGBM + WLS), ``sgbm-raw`` (no WLS), ``shipped`` (bundled weights), a checkpoint path,
     or ``fused`` / ``fused:PATH`` (SGBM and that network together, stereo/fused.py).
@@ -146,6 +146,7 @@ def get_backend(
     ``iters`` (N8, N4[, N2]): a network's refinement steps per level (None: its checkpoint's).
     ``flip_check``: a network's third, upside-down pass (infer.predict); SGBM ignores it.
     ``check_half_level``: False runs a network's check passes without its 1/2 level (NetworkBackend).
+    ``min_texture``: fused's grey std below which SGBM never wins a disagreement (None: [gt] min_texture's default).
     """
     if iters is not None and model in ("sgbm", "sgbm-raw"):
         raise DcdpError(f"refinement steps (--iters) apply to the network, not to '{model}'.")
@@ -156,7 +157,8 @@ def get_backend(
     if model == "fused" or model.startswith("fused:"):
         from .fused import FusedBackend
 
-        return FusedBackend(network_backend(model.partition(":")[2] or "shipped", device, iters, flip_check, check_half_level))
+        network = network_backend(model.partition(":")[2] or "shipped", device, iters, flip_check, check_half_level)
+        return FusedBackend(network) if min_texture is None else FusedBackend(network, min_texture=min_texture)
     return network_backend(model, device, iters, flip_check, check_half_level)
 
 

@@ -30,9 +30,9 @@ def test_session_build_with_sgbm_writes_valid_shards_and_resumes(truth_session):
     summary = build_session(truth_session, model="sgbm", progress=said.append)
     assert summary.built == 2 and summary.failed == {}
     # the fixture's session.toml chose sgbm: the build says so, and what this version's default is
-    assert summary.gt_not_default == {"stereo_model": {"value": "sgbm", "default": "shipped"}}
+    assert summary.gt_not_default == {"stereo_model": {"value": "sgbm", "default": "fused"}}
     assert summary.flip_check is False  # a network's check: SGBM has none
-    assert any("stereo_model = 'sgbm' (default 'shipped')" in line for line in said)
+    assert any("stereo_model = 'sgbm' (default 'fused')" in line for line in said)
     shard = truth_session.root / summary.shards[0]
     assert verify_shard(shard) == []
     with ShardReader(shard) as r:

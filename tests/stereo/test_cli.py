@@ -50,7 +50,7 @@ def test_disparity_with_a_checkpoint(tmp_path, run_cli):
 
 def test_disparity_with_the_shipped_network(tmp_path, run_cli):
     left, right = _pair_files(tmp_path)
-    res = run_cli("disparity", left, right, "--out", tmp_path / "x.npy", "--max-disp", 48)  # default model: shipped
+    res = run_cli("disparity", left, right, "--out", tmp_path / "x.npy", "--max-disp", 48, "--model", "shipped")
     assert res.exit_code == 0, res.output
     d = np.load(tmp_path / "x.npy")
     assert d.shape == (64, 96) and d.dtype == np.float32 and np.isfinite(d).all()
@@ -66,7 +66,8 @@ def test_disparity_iters_reach_the_network(tmp_path, run_cli):
         text = ",".join(map(str, iters))
         res = run_cli("disparity", left, right, "--out", tmp_path / f"{text}.npy", "--max-disp", 48, "--iters", text, "--json")
         assert res.exit_code == 0, res.output
-        assert json.loads(res.stdout)["iters"] == list(iters)
+        info = json.loads(res.stdout)
+        assert info["iters"] == list(iters) and info["model"].startswith("fused(")  # the default backend's network
         outs[iters] = np.load(tmp_path / f"{text}.npy")
         expected, _ = gt_backend(GtConfig(), iters=iters).disparity(read_image(left), read_image(right), 48)  # [gt] checks
         np.testing.assert_array_equal(outs[iters], expected)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dcdp_capture.stereo.backends import get_backend
-from dcdp_capture.stereo.fused import FusedBackend, census_costs, census_transform, despeckle, fuse
+from dcdp_capture.stereo.fused import FusedBackend, census_costs, despeckle, fuse, sgbm_wins
 
 
 def test_the_rule_takes_from_each_method_what_it_is_trusted_for():
@@ -29,14 +29,16 @@ def test_an_unanswered_pixel_the_network_cannot_check_is_not_trusted():
     assert conf[0, 0] == 0.0 and np.isfinite(disp).all()
 
 
-def test_census_codes_set_one_bit_per_darker_neighbour():
-    gray = np.zeros((7, 7), np.float32)
-    gray[3, 3] = 1.0  # a bright centre: all 48 neighbours darker
-    code = census_transform(gray)
-    assert code.dtype == np.uint64 and int(np.bitwise_count(code[3, 3])) == 48
-    assert int(np.bitwise_count(code[0, 0])) == 0  # a dark pixel with one brighter neighbour
+def test_the_census_cost_counts_the_neighbours_whose_order_differs():
+    left = np.zeros((7, 7), np.float32)
+    left[3, 3] = 10.0  # a bright centre: all 48 neighbours darker
+    same = census_costs(left, left, np.zeros((7, 7), np.float32), window_px=1)[0]
+    assert same[3, 3] == 0.0
+    dark = left.copy()
+    dark[3, 3] = -10.0  # the centre darker than all of them: every one of the 48 comparisons flips
+    assert census_costs(left, dark, np.zeros((7, 7), np.float32), window_px=1)[0][3, 3] == 48.0
     with pytest.raises(ValueError, match="radius"):
-        census_transform(gray, radius=4)
+        census_costs(left, left, np.zeros((7, 7), np.float32), radius=8)
 
 
 def test_the_census_cost_prefers_the_true_disparity():
@@ -55,12 +57,34 @@ def test_the_fused_backend_runs_both_and_names_both():
 
     b = get_backend("fused", flip_check=False)
     assert isinstance(b, FusedBackend) and b.lr_sigma_px == 1.0
-    assert b.identity.startswith("fused:agree2:median3:census3w9:sgbm-r") and b.network.identity in b.identity
+    assert b.identity.startswith("fused:agree2:flat2:median3:census3w9:sgbm-r") and b.network.identity in b.identity
     p = render_pair(1, "planes", (128, 96), supersample=1, texel_size=64)
     disp, conf = b.disparity(p.left, p.right, 48)
     assert disp.shape == conf.shape == (96, 128) and np.isfinite(disp).all() and 0 <= conf.min() <= conf.max() <= 1
     err = np.abs(disp - p.disp)[p.nonocc]
     assert np.median(err) < 1.0
+
+
+def test_sgbm_wins_only_where_the_view_is_textured():
+    from dcdp_capture.stereo.synth import render_pair
+
+    p = render_pair(3, "planes", (160, 120), supersample=1)
+    left, right = p.left.copy(), p.right.copy()
+    left[:, :80] = 128  # the left half flat: no evidence for either disparity there
+    wins = sgbm_wins(left, right, p.disp, p.disp + 6.0, min_texture=2.0)
+    inside = p.nonocc & (np.arange(160)[None, :] > 40)
+    assert wins[:, :77].sum() == 0  # 7x7 texture: the 3 columns next to the textured half see some
+    assert wins[:, 84:][inside[:, 84:]].mean() > 0.9
+    assert sgbm_wins(left, right, p.disp, p.disp + 6.0, min_texture=0.0)[:, 84:][inside[:, 84:]].mean() > 0.9
+
+
+def test_a_backend_built_for_gt_takes_its_min_texture():
+    from dcdp_capture.config import GtConfig
+    from dcdp_capture.gt.rectified import gt_backend
+
+    b = gt_backend(GtConfig(min_texture=5.0), "fused")
+    assert b.min_texture == 5.0 and ":flat5:" in b.identity
+    assert get_backend("fused").min_texture == GtConfig().min_texture
 
 
 def test_despeckle_removes_isolated_values_and_keeps_edges():
