@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from dcdp_capture.config import AdaptConfig, dump_toml
-from dcdp_capture.gt.adapt import spread
+from dcdp_capture.gt.adapt import network_of, spread, with_network
 from dcdp_capture.gt.build import build_session
 from dcdp_capture.gt.rectified import gt_backend
 from dcdp_capture.session import Session
@@ -30,6 +30,16 @@ def test_spread_keeps_the_ends_and_spaces_the_rest():
     ids = [f"{i:04d}" for i in range(10)]
     assert spread(ids, 4) == ["0000", "0003", "0006", "0009"]
     assert spread(ids, 20) == ids and spread(ids, 1) == ["0000"]
+
+
+def test_the_adapted_network_goes_into_a_fused_backend_with_its_rule():
+    from dcdp_capture.config import GtConfig
+
+    fused = gt_backend(GtConfig(min_texture=5.0), "fused")  # the default backend, a [gt] texture of its own
+    adapted = dataclasses.replace(network_of(fused), path=None, model=network_of(fused).model)
+    out = with_network(fused, adapted)
+    assert type(out) is type(fused) and out.min_texture == 5.0 and network_of(out) is adapted
+    assert out.name.startswith("fused(")
 
 
 def test_build_gt_adapts_once_and_records_the_weights(truth_session, run_cli):
