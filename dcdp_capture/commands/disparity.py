@@ -101,7 +101,8 @@ def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scal
     steps = getattr(network_of(backend), "iters", None)  # None: the checkpoint's own counts (and for SGBM)
     ro = result.row_offset
     info = {"out": str(out), "model": backend.name, "identity": backend.identity, "size": [w, h], "max_disp": max_disp,
-            "stereo_scale": result.scale, "iters": list(steps) if steps else None, "flip_check": gt.flip_check and not is_sgbm,
+            "stereo_scale": result.scale, "detail_raised": result.detail_raised, "iters": list(steps) if steps else None,
+            "flip_check": gt.flip_check and not is_sgbm,
             "adapted": adapt, "row_offset": ro.as_dict() if ro else None, "seconds": round(seconds, 3),
             "disp_min_px": float(disp.min()), "disp_max_px": float(disp.max()),
             "mean_confidence": float(result.confidence.mean()), "trusted_fraction": round(result.trusted_fraction, 4),
@@ -109,7 +110,8 @@ def disparity(left, right, out, model, max_disp, mask_path, adapt, session, scal
     atomic_write_json(out.with_name(out.name + ".json"),
                       {**info, "provenance": provenance({"left": left, "right": right})})
     aligned = f", rows aligned ({ro.coef[0]:+.2f} px)" if ro and ro.applied else ""
-    progress(f"{backend.name}: {w}x{h} at stereo scale {result.scale:g}{aligned} in {seconds:.1f} s, disparity "
+    why = " (detail)" if result.detail_raised else ""
+    progress(f"{backend.name}: {w}x{h} at stereo scale {result.scale:g}{why}{aligned} in {seconds:.1f} s, disparity "
              f"{info['disp_min_px']:.1f}..{info['disp_max_px']:.1f} px, {100 * result.trusted_fraction:.1f}% trusted")
     if as_json:
         emit_json(info)

@@ -150,15 +150,7 @@ def _process(pair_id: str, method: str, key: str) -> dict[str, Any]:
         meta["row_offset"] = row_offset  # what row alignment measured and did (goes into the shard)
     _save_pair(_pair_path(session, pair_id), key, result, meta)
     return {"pair_id": pair_id, "valid_fraction": result.valid_fraction, "row_offset": row_offset,
-            "stereo_scale": result.stereo.scale, "scale_raised": result.stereo.scale > _size_rule_scale(session, result.stereo)}
-
-
-def _size_rule_scale(session: Session, stereo: Any) -> float:
-    """The stereo scale the size rule alone gives this pair's rectified grid (what [gt] match_detail may raise)."""
-    from .rectified import stereo_scale
-
-    h, w = stereo.disparity.shape
-    return stereo_scale(session.config.gt, (w, h))
+            "stereo_scale": result.stereo.scale, "scale_raised": result.stereo.detail_raised}
 
 
 @writes_session("build-gt")

@@ -47,6 +47,7 @@ class RectifiedStereo:
     scale: float
     max_disp_small_px: int
     row_offset: RowOffset | None  # None when [gt] row_align is off
+    detail_raised: bool = False  # [gt] match_detail raised the scale above the size rule's
 
     @property
     def trusted_fraction(self) -> float:
@@ -161,6 +162,7 @@ class StereoInputs:
     max_disp: int  # search range at the stereo scale, a multiple of 16
     full_size: tuple[int, int]  # (W, H) of the rectified input
     row_offset: RowOffset | None
+    detail_raised: bool = False  # [gt] match_detail raised the scale above the size rule's
 
 
 def stereo_inputs(
@@ -182,11 +184,11 @@ def stereo_inputs(
     if gt.row_align:  # the rows a rig leaves misaligned, taken out before stereo (gt/row_align.py)
         row_offset = measure_row_offset(rect_left, rect_right, gt.row_align_min_px, scale=row_align_scale)
         rect_right = align_right_rows(rect_right, row_offset)
-    s = stereo_scale(gt, size)
-    if gt.match_detail and learned:
-        s = detail_scale(gt, rect_left, s)
+    by_size = stereo_scale(gt, size)
+    s = detail_scale(gt, rect_left, by_size) if gt.match_detail and learned else by_size
     max_disp = max(16, int(math.ceil(max_disp_px * s / 16.0)) * 16)
-    return StereoInputs(to_stereo_scale(rect_left, s), to_stereo_scale(rect_right, s), s, max_disp, size, row_offset)
+    return StereoInputs(to_stereo_scale(rect_left, s), to_stereo_scale(rect_right, s), s, max_disp, size, row_offset,
+                        detail_raised=s > by_size)
 
 
 def rectified_stereo(
@@ -215,4 +217,4 @@ def stereo_on(inputs: StereoInputs, backend: DisparityBackend, gt: GtConfig) -> 
     trusted = cv2.resize(trusted_small.astype(np.uint8), size, interpolation=near) > 0
     return RectifiedStereo(disparity=disp, trusted=trusted, confidence=cv2.resize(conf_small, size, interpolation=near),
                            disp_small=disp_small.astype(np.float32), conf_small=conf_small, scale=s,
-                           max_disp_small_px=inputs.max_disp, row_offset=inputs.row_offset)
+                           max_disp_small_px=inputs.max_disp, row_offset=inputs.row_offset, detail_raised=inputs.detail_raised)

@@ -91,11 +91,13 @@ def test_match_detail_raises_the_scale_within_the_pixel_budget():
     assert stereo_inputs(left, left, GtConfig(row_align=False, match_detail=False), max_disp_px=32).scale == 1.0
     on = GtConfig(row_align=False)  # the default since 2026-12-23
     assert on.match_detail
-    assert stereo_inputs(left, left, on, max_disp_px=32).scale == 2.0
+    raised = stereo_inputs(left, left, on, max_disp_px=32)
+    assert raised.scale == 2.0 and raised.detail_raised  # build-gt's and dcdp disparity's "(detail)"
     budget = GtConfig(row_align=False, match_detail=True, stereo_max_mpx=0.37 * 2.25)  # room for 1.5x, not 2x
     assert stereo_inputs(left, left, budget, max_disp_px=32).scale == pytest.approx(1.5, abs=0.01)
     soft = cv2.GaussianBlur(left, (0, 0), 1.5)
-    assert stereo_inputs(soft, soft, on, max_disp_px=32).scale == 1.0  # already softer than the training renders
+    kept = stereo_inputs(soft, soft, on, max_disp_px=32)
+    assert kept.scale == 1.0 and not kept.detail_raised  # already softer than the training renders
     fixed = GtConfig(row_align=False, stereo_max_mpx=0.0)  # 0 MP: no raise of either kind
     assert stereo_inputs(left, left, fixed, max_disp_px=32).scale == fixed.stereo_scale
     assert stereo_inputs(left, left, on, max_disp_px=32, learned=False).scale == 1.0  # SGBM: not its training data

@@ -177,4 +177,6 @@ def test_disparity_scale_and_match_detail_exclude_each_other(tmp_path, run_cli):
     assert res.exit_code == 2 and "applies to the network" in res.output  # it matches the network's training renders
     res = run_cli("disparity", left, right, "--out", tmp_path / "x.npy", "--max-disp", 48, "--match-detail", "--json")
     assert res.exit_code == 0, res.output
-    assert json.loads(res.stdout)["stereo_scale"] >= 1.0
+    info = json.loads(res.stdout)
+    assert info["stereo_scale"] >= 1.0 and info["detail_raised"] == (info["stereo_scale"] > 1.0)
+    assert (" (detail)" in res.stderr) == info["detail_raised"]
