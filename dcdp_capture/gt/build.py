@@ -150,7 +150,7 @@ def _process(pair_id: str, method: str, key: str) -> dict[str, Any]:
         meta["row_offset"] = row_offset  # what row alignment measured and did (goes into the shard)
     _save_pair(_pair_path(session, pair_id), key, result, meta)
     return {"pair_id": pair_id, "valid_fraction": result.valid_fraction, "row_offset": row_offset,
-            "stereo_scale": result.stereo.scale, "scale_raised": result.stereo.detail_raised}
+            "stereo_scale": result.stereo.scale, "detail_raised": result.stereo.detail_raised}
 
 
 @writes_session("build-gt")
@@ -260,7 +260,7 @@ def _collect(results, total: int, failures: dict[str, str], say: Say) -> None:
             else:
                 ro = res.get("row_offset") or {}
                 aligned = f", rows aligned (offset RMS {ro['row_offset_rms_px']:.2f} px)" if ro.get("row_offset_applied") else ""
-                raised = f", stereo at {res['stereo_scale']:g}x (detail)" if res.get("scale_raised") else ""
+                raised = f", stereo at {res['stereo_scale']:g}x (detail)" if res.get("detail_raised") else ""
                 steps.done(f"  [{n}/{total}] pair {res['pair_id']}: {100 * res['valid_fraction']:.1f}% of pixels with ground truth"
                            f"{aligned}{raised}")
 

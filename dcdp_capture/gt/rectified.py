@@ -24,6 +24,7 @@ import numpy as np
 from ..config import GtConfig
 from ..errors import DcdpError
 from ..stereo.backends import DisparityBackend, SgbmBackend, get_backend
+from ..stereo.texture import grey
 from .confidence import confident_mask
 from .row_align import RowOffset, align_right_rows, measure_row_offset
 
@@ -91,7 +92,7 @@ def fine_octave_share(img: np.ndarray) -> float:
     Contrast-free, so it compares a real pair with the synthetic training renders: a sharp photo is
     0.7-0.8, the training families ~0.56, a soft rendering ~0.5.
     """
-    g = (cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if img.ndim == 3 else img).astype(np.float32)
+    g = grey(img).astype(np.float32)
     h, w = (g.shape[0] // 2) * 2, (g.shape[1] // 2) * 2
     g = g[:h, :w]
 
@@ -105,7 +106,7 @@ def fine_octave_share(img: np.ndarray) -> float:
 def detail_factor(img: np.ndarray, reference: float = TRAINING_FINE_SHARE) -> float:
     """The smallest of DETAIL_FACTORS by which enlarging ``img`` (as to_stereo_scale does) brings its
     fine-octave share down to ``reference``; the largest when none does."""
-    gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if img.ndim == 3 else img
+    gray = grey(img)
     for f in DETAIL_FACTORS:
         if fine_octave_share(to_stereo_scale(gray, f)) <= reference:
             return f
